@@ -1,0 +1,1 @@
+"""H-infinity synthesis engine (LMI and Riccati), independent norm, certificates."""
