@@ -77,7 +77,8 @@ def as_array(
         if a.ndim not in allowed:
             raise fail(name, f"{' or '.join(map(str, allowed))}-D array", _describe(a))
     if shape is not None:
-        if a.ndim != len(shape) or any(s is not None and s != t for s, t in zip(shape, a.shape)):
+        if a.ndim != len(shape) or any(
+            s is not None and s != t for s, t in zip(shape, a.shape, strict=False)):
             want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
             raise fail(name, f"shape {want}", f"shape {a.shape}")
     if finite and not np.all(np.isfinite(a)):

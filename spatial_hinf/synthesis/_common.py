@@ -1,0 +1,289 @@
+"""Shared plumbing of the synthesis engine: validation, partition, LFT, bilinear map.
+
+Everything here is public to the rest of the package (``lft`` in particular is
+*the* lower linear fractional transformation used everywhere in
+:mod:`spatial_hinf`): import it as ``from spatial_hinf.synthesis import lft``
+or ``from spatial_hinf.synthesis._common import lft``.
+
+Conventions (DESIGN section 2, as python-control / SLICOT): the plant has inputs
+``[w; u]`` and outputs ``[z; y]``; the last ``ncon`` inputs are controls, the
+last ``nmeas`` outputs are measurements and the controller closes ``u = K y``::
+
+        z <--+-------+<-- w
+             |   P   |
+        y +--+-------+<-+ u
+          |             |
+          +---->[ K ]---+          closed loop = F_l(P, K)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from .._validate import as_array, fail
+from ..errors import InputError
+
+__all__ = [
+    "Partition",
+    "lft",
+    "partition",
+    "validate_plant",
+    "ss_data",
+    "make_ss",
+    "is_discrete",
+    "bilinear_d2c",
+    "bilinear_c2d",
+    "spectral_bound",
+    "is_stable",
+]
+
+
+def is_discrete(sys: control.StateSpace) -> bool:
+    """True for a discrete-time system (``dt`` a positive number or ``True``)."""
+    dt = sys.dt
+    return dt is not None and dt is not False and dt != 0
+
+
+def ss_data(sys: control.StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return float copies ``(A, B, C, D)`` of a state-space system."""
+    a = np.array(sys.A, dtype=float).reshape(sys.nstates, sys.nstates)
+    b = np.array(sys.B, dtype=float).reshape(sys.nstates, sys.ninputs)
+    c = np.array(sys.C, dtype=float).reshape(sys.noutputs, sys.nstates)
+    d = np.array(sys.D, dtype=float).reshape(sys.noutputs, sys.ninputs)
+    return a, b, c, d
+
+
+def make_ss(a: Any, b: Any, c: Any, d: Any, dt: Any) -> control.StateSpace:
+    """Build a ``control.StateSpace`` without any state removal, also for zero states."""
+    d = np.atleast_2d(np.asarray(d, dtype=float))
+    p, m = d.shape
+    a = np.asarray(a, dtype=float).reshape(-1, int(np.sqrt(np.size(a))) if np.size(a) else 0)
+    n = a.shape[0]
+    b = np.asarray(b, dtype=float).reshape(n, m)
+    c = np.asarray(c, dtype=float).reshape(p, n)
+    return control.StateSpace(a, b, c, d, dt)
+
+
+def spectral_bound(a: np.ndarray, discrete: bool) -> float:
+    """Spectral radius (discrete) or spectral abscissa (continuous) of ``a``.
+
+    Returns ``0.0`` (discrete) or ``-inf`` (continuous) for an empty matrix.
+    """
+    if a.size == 0:
+        return 0.0 if discrete else -np.inf
+    ev = np.linalg.eigvals(a)
+    return float(np.max(np.abs(ev)) if discrete else np.max(ev.real))
+
+
+def is_stable(a: np.ndarray, discrete: bool, margin: float = 0.0) -> bool:
+    """Strict stability of ``a`` with an optional margin."""
+    sb = spectral_bound(a, discrete)
+    return sb < 1.0 - margin if discrete else sb < -margin
+
+
+@dataclass(frozen=True)
+class Partition:
+    """The blocks of a generalized plant ``P`` (inputs ``[w; u]``, outputs ``[z; y]``)."""
+
+    A: np.ndarray
+    B1: np.ndarray
+    B2: np.ndarray
+    C1: np.ndarray
+    C2: np.ndarray
+    D11: np.ndarray
+    D12: np.ndarray
+    D21: np.ndarray
+    D22: np.ndarray
+    dt: Any
+
+    @property
+    def n(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def dims(self) -> tuple[int, int, int, int]:
+        """``(m1, m2, p1, p2)``: sizes of w, u, z, y."""
+        return self.B1.shape[1], self.B2.shape[1], self.C1.shape[0], self.C2.shape[0]
+
+    @property
+    def discrete(self) -> bool:
+        return self.dt is not None and self.dt is not False and self.dt != 0
+
+    def to_ss(self) -> control.StateSpace:
+        """Reassemble the plant as one ``control.StateSpace``."""
+        b = np.hstack([self.B1, self.B2])
+        c = np.vstack([self.C1, self.C2])
+        d = np.block([[self.D11, self.D12], [self.D21, self.D22]])
+        return make_ss(self.A, b, c, d, self.dt)
+
+    def replace(self, **kw: Any) -> Partition:
+        fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        fields.update(kw)
+        return Partition(**fields)
+
+
+def validate_plant(P: Any, nmeas: Any, ncon: Any, name: str = "P") -> None:
+    """Check that ``P`` is a finite ``control.StateSpace`` and ``nmeas``/``ncon`` fit it.
+
+    Raises
+    ------
+    InputError
+        Naming the argument, with expected versus found.
+    """
+    if not isinstance(P, control.StateSpace):
+        raise fail(name, "a control.StateSpace generalized plant", type(P).__name__)
+    for mname, mat in (("A", P.A), ("B", P.B), ("C", P.C), ("D", P.D)):
+        as_array(f"{name}.{mname}", mat)  # finite, numeric
+    for arg, val, total, what in (
+        ("nmeas", nmeas, P.noutputs, "outputs"),
+        ("ncon", ncon, P.ninputs, "inputs"),
+    ):
+        if isinstance(val, bool) or not isinstance(val, (int, np.integer)):
+            raise fail(arg, "an integer", repr(val))
+        if not 1 <= int(val) < total:
+            raise fail(
+                arg,
+                f"an integer in [1, {total - 1}] (the plant has {total} {what}; "
+                "at least one must remain for the performance channel)",
+                int(val),
+            )
+
+
+def partition(P: control.StateSpace, nmeas: int, ncon: int) -> Partition:
+    """Split ``P`` into its blocks (last ``ncon`` inputs, last ``nmeas`` outputs)."""
+    a, b, c, d = ss_data(P)
+    m1 = b.shape[1] - ncon
+    p1 = c.shape[0] - nmeas
+    return Partition(
+        A=a,
+        B1=b[:, :m1],
+        B2=b[:, m1:],
+        C1=c[:p1, :],
+        C2=c[p1:, :],
+        D11=d[:p1, :m1],
+        D12=d[:p1, m1:],
+        D21=d[p1:, :m1],
+        D22=d[p1:, m1:],
+        dt=P.dt,
+    )
+
+
+def _dt_compatible(dt_p: Any, dt_k: Any) -> bool:
+    if dt_k is None:
+        return True
+    pd = dt_p is not None and dt_p is not False and dt_p != 0
+    kd = dt_k is not False and dt_k != 0
+    if pd != kd:
+        return False
+    if pd and dt_k is not True and dt_p is not True:
+        return bool(np.isclose(float(dt_p), float(dt_k), rtol=1e-12, atol=0))
+    return True
+
+
+def lft(P: control.StateSpace, K: Any, nmeas: int, ncon: int) -> control.StateSpace:
+    """Lower linear fractional transformation ``F_l(P, K)`` (``u = K y``, positive feedback).
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        Generalized plant with inputs ``[w; u]`` and outputs ``[z; y]``.
+    K : control.StateSpace or array_like
+        Controller from ``y`` (``nmeas``) to ``u`` (``ncon``); a matrix is a static gain.
+    nmeas, ncon : int
+        Number of measurements (last outputs of P) and controls (last inputs of P).
+
+    Returns
+    -------
+    control.StateSpace
+        Closed loop from ``w`` to ``z`` with states ``[x_P; x_K]`` and the plant's ``dt``.
+
+    Raises
+    ------
+    InputError
+        Bad plant/controller type or dimensions, mismatched sampling time, or an
+        ill-posed interconnection (``I - D22 D_K`` singular).
+    """
+    validate_plant(P, nmeas, ncon)
+    if not isinstance(K, control.StateSpace):
+        dk = as_array("K", K, ndim=(0, 1, 2))
+        dk = np.atleast_2d(dk)
+        K = make_ss(np.zeros((0, 0)), np.zeros((0, dk.shape[1])), np.zeros((dk.shape[0], 0)), dk,
+                    None)
+    if K.ninputs != nmeas or K.noutputs != ncon:
+        raise fail("K", f"a controller with {nmeas} inputs and {ncon} outputs",
+                   f"{K.ninputs} inputs and {K.noutputs} outputs")
+    if not _dt_compatible(P.dt, K.dt):
+        raise fail("K.dt", f"the plant's sampling time {P.dt!r}", repr(K.dt))
+    pt = partition(P, nmeas, ncon)
+    ak, bk, ck, dk = ss_data(K)
+    for nm, mat in (("K.A", ak), ("K.B", bk), ("K.C", ck), ("K.D", dk)):
+        as_array(nm, mat)
+    e = np.eye(nmeas) - pt.D22 @ dk
+    if np.linalg.cond(e) > 1e12:
+        raise InputError("K: expected a well-posed interconnection (I - D22 D_K invertible), "
+                         f"found cond(I - D22 D_K) = {np.linalg.cond(e):.3g}")
+    z = np.linalg.inv(e)
+    # y = Z (C2 x + D22 CK xk + D21 w);  u = CK xk + DK y
+    y_x, y_k, y_w = z @ pt.C2, z @ pt.D22 @ ck, z @ pt.D21
+    u_x, u_k, u_w = dk @ y_x, ck + dk @ y_k, dk @ y_w
+    a = np.block([[pt.A + pt.B2 @ u_x, pt.B2 @ u_k], [bk @ y_x, ak + bk @ y_k]])
+    b = np.vstack([pt.B1 + pt.B2 @ u_w, bk @ y_w])
+    c = np.hstack([pt.C1 + pt.D12 @ u_x, pt.D12 @ u_k])
+    d = pt.D11 + pt.D12 @ u_w
+    return make_ss(a, b, c, d, P.dt)
+
+
+# --------------------------------------------------------------------------------------
+# Exact bilinear (Tustin / Moebius) map between discrete and continuous time.
+# z = (c + s) / (c - s)  <=>  s = c (z - 1) / (z + 1): unit circle -> imaginary axis,
+# open unit disc -> open left half plane, so stability and the H-inf norm are preserved.
+# --------------------------------------------------------------------------------------
+
+
+def bilinear_d2c(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, scale: float = 1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Map a discrete realisation to continuous time with ``s = scale (z - 1)/(z + 1)``.
+
+    ``G_c(s) = G_d(z)`` exactly, hence ``||G_c||_inf = ||G_d||_inf`` and the same
+    stability. Requires ``A + I`` invertible (no pole at ``z = -1``).
+    """
+    n = a.shape[0]
+    if n == 0:
+        return a.copy(), b.copy(), c.copy(), d.copy()
+    lu = sla.lu_factor(a + np.eye(n))
+    aib = sla.lu_solve(lu, b)
+    ac = sla.lu_solve(lu, a - np.eye(n))
+    cai = sla.lu_solve(lu, c.T, trans=1).T  # C (A+I)^-1
+    r2 = np.sqrt(2.0 * scale)
+    return scale * ac, r2 * aib, r2 * cai, d - c @ aib
+
+
+def bilinear_c2d(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, scale: float = 1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse of :func:`bilinear_d2c` (requires ``scale I - A`` invertible)."""
+    n = a.shape[0]
+    if n == 0:
+        return a.copy(), b.copy(), c.copy(), d.copy()
+    an = a / scale
+    bn = b / np.sqrt(scale)
+    cn = c / np.sqrt(scale)
+    lu = sla.lu_factor(np.eye(n) - an)
+    ib = sla.lu_solve(lu, bn)
+    ad = sla.lu_solve(lu, np.eye(n) + an)
+    ci = sla.lu_solve(lu, cn.T, trans=1).T
+    r2 = np.sqrt(2.0)
+    return ad, r2 * ib, r2 * ci, d + cn @ ib
+
+
+def bilinear_scale(dt: Any) -> float:
+    """Default scale ``2/Ts`` of the bilinear map (1 when ``dt`` is ``True``)."""
+    if dt is True:
+        return 2.0
+    return 2.0 / float(dt)
