@@ -1,0 +1,40 @@
+"""spatial_hinf: global (spatial) preview H-infinity feedforward for flexible stages.
+
+Implements de Rozario, Voorhoeve, Aangenent & Oomen, "Global feedforward control
+of spatio-temporal mechanical systems", IFAC-PapersOnLine 50(1), 2017:
+
+1. :func:`fit_modal` -- grey-box modal model from MIMO FRF data (eqs. 2-4);
+2. :func:`complete_shapes` -- mode shapes as functions on the stage (eq. 3);
+3. :func:`spatial_gram`, :func:`spatial_factor` -- the spatial norm (eq. 6, Lemma 1);
+4. :func:`hinfsyn` -- certified H-infinity synthesis (LMI and Riccati);
+5. :func:`design_global_feedforward` -- the preview feedforward of eq. (9);
+6. :mod:`spatial_hinf.simulation` -- the wafer-stage study of Sec. 5.
+"""
+
+from .errors import (
+    CertificateError,
+    InfeasibleError,
+    InputError,
+    RankDeficientError,
+    SolverError,
+    SpatialHinfError,
+)
+from .modal import FrequencyResponse, ModalModel
+from .plate import FreeFreePlate
+from .wafer_stage import WaferStage
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CertificateError",
+    "FreeFreePlate",
+    "FrequencyResponse",
+    "InfeasibleError",
+    "InputError",
+    "ModalModel",
+    "RankDeficientError",
+    "SolverError",
+    "SpatialHinfError",
+    "WaferStage",
+    "__version__",
+]
