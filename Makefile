@@ -23,7 +23,7 @@ demo: $(VENV)/.installed-test
 	$(BIN)/spatial-hinf demo --out $(OUT) --json
 
 test: $(VENV)/.installed-test
-	$(BIN)/ruff check spatial_hinf tests benchmarks
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -m "not slow"
 
 test-all: $(VENV)/.installed-test
