@@ -112,9 +112,10 @@ def beam_function(m: int, xi: np.ndarray) -> np.ndarray:
         \\sigma_m = \\frac{\\cosh\\beta - \\cos\\beta}{\\sinh\\beta - \\sin\\beta},
 
     evaluated in the overflow- and cancellation-free form
-    ``cos - sigma sin + (1 + sigma)/2 e^{-beta xi}
-    + (cos beta - sin beta - e^{-beta}) e^{beta (xi - 1)} / (1 - e^{-2 beta} - 2 sin beta e^{-beta})``
-    (all exponentials have non-positive arguments). Every ``X_m`` has unit
+    ``cos t - sigma sin t + (1 + sigma)/2 e^{-t} + g e^{t - beta}`` with
+    ``t = beta xi``, ``g = (cos beta - sin beta - e^{-beta}) / d``,
+    ``d = 1 - e^{-2 beta} - 2 sin(beta) e^{-beta}`` (all exponentials have
+    non-positive arguments). Every ``X_m`` has unit
     mean square on ``[0, 1]``.
 
     Parameters
