@@ -1,0 +1,89 @@
+"""Sphinx configuration of the spatial_hinf documentation.
+
+Build with ``make docs`` (``python -m sphinx -W --keep-going -b html docs docs/_build/html``).
+The tutorials in ``docs/tutorials/plot_*.py`` are executed by sphinx-gallery at
+every build; set ``SPATIAL_HINF_FAST=1`` for a quick (reduced) build.
+No extension needs the network (intersphinx is deliberately off).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))  # the checkout, in case the package is not installed
+
+import spatial_hinf  # noqa: E402
+
+# -- project -----------------------------------------------------------------
+project = "spatial_hinf"
+author = "spatial_hinf developers"
+copyright = "2026, spatial_hinf developers"
+release = spatial_hinf.__version__
+version = ".".join(release.split(".")[:2])
+
+# -- extensions --------------------------------------------------------------
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+    "numpydoc",
+    "sphinx_gallery.gen_gallery",
+]
+
+autosummary_generate = True
+autosummary_imported_members = False
+autodoc_default_options: dict[str, object] = {}
+autodoc_typehints = "none"  # numpydoc sections carry the types
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_attributes_as_param_list = False
+numpydoc_xref_param_type = False
+
+exclude_patterns = ["_build", "**.ipynb_checkpoints", "tutorials/GALLERY_HEADER.rst"]
+templates_path = ["_templates"]
+default_role = "py:obj"
+nitpicky = False
+
+# -- sphinx-gallery: execute every tutorial ------------------------------------
+sphinx_gallery_conf = {
+    "examples_dirs": "tutorials",
+    "gallery_dirs": "auto_tutorials",
+    "filename_pattern": r"/plot_",          # execute all tutorials
+    "ignore_pattern": r"__init__\.py|/_",
+    "within_subsection_order": "FileNameSortKey",
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    "write_computation_times": False,       # no sg_execution_times.rst in the source tree
+    "matplotlib_animations": False,
+    "image_scrapers": ("matplotlib",),
+    "reset_modules": ("matplotlib",),
+    "capture_repr": ("_repr_html_", "__repr__"),
+    "show_memory": False,
+    "plot_gallery": "True",
+}
+
+# -- HTML ----------------------------------------------------------------------
+try:
+    import pydata_sphinx_theme  # noqa: F401
+
+    html_theme = "pydata_sphinx_theme"
+    html_theme_options = {
+        "show_prev_next": True,
+        "navigation_with_keys": False,
+        "secondary_sidebar_items": ["page-toc"],
+    }
+except ImportError:  # the docs extra is optional: fall back to the builtin theme
+    html_theme = "alabaster"
+    html_theme_options = {}
+html_title = f"spatial_hinf {release}"
+html_static_path: list[str] = []
+html_show_sourcelink = False
