@@ -1,0 +1,340 @@
+"""``hinfsyn``: one entry point for LMI and Riccati synthesis, with certification.
+
+Pipeline (both methods):
+
+1. validate ``P``, ``nmeas``, ``ncon`` and the options;
+2. discrete plants: exact bilinear map ``s = (2/Ts)(z - 1)/(z + 1)`` to continuous
+   time (norm and stability preserved; it usually makes a ZOH plant's ``D12 = 0`` full
+   rank, DESIGN trap 3);
+3. remove ``D22`` (design ``K0`` for ``D22 = 0``, then ``K = K0 (I + D22 K0)^{-1}``);
+4. scale the states (diagonal balancing; for the LMI additionally the controllability
+   Gramian of a near-optimal Riccati closed loop, regularised 1e-6, DESIGN trap 7) and
+   normalise ``z`` so that the optimal gamma is about one;
+5. solve (:mod:`.lmi` or :mod:`.riccati`);
+6. undo 4-2, close the loop on the *original* plant with :func:`lft`, and certify:
+   stable and ``hinf_norm(F_l(P, K)) <= gamma_claimed (1 + tol)``, else
+   :class:`~spatial_hinf.errors.CertificateError`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from .._validate import check_positive, fail
+from ..errors import CertificateError, InfeasibleError, SolverError
+from ._common import (
+    Partition,
+    bilinear_d2c,
+    bilinear_scale,
+    lft,
+    make_ss,
+    partition,
+    spectral_bound,
+    validate_plant,
+)
+from .lmi import check_solver, lmi_continuous
+from .norms import hinf_norm
+from .result import Certificate, HinfResult
+from .riccati import riccati_continuous
+
+__all__ = ["hinfsyn"]
+
+_METHODS = ("lmi", "riccati")
+
+
+def _to_continuous(pt: Partition) -> tuple[Partition, float | None]:
+    if not pt.discrete:
+        return pt, None
+    ev = np.linalg.eigvals(pt.A) if pt.n else np.zeros(0)
+    if ev.size and np.min(np.abs(ev + 1.0)) < 1e-10:
+        raise SolverError(
+            "P: the plant has a pole at z = -1, where the bilinear map to continuous time is "
+            "undefined; shift it (it is on the unit circle, so the problem is not regular)"
+        )
+    sc = bilinear_scale(pt.dt)
+    a, b, c, d = bilinear_d2c(pt.A, np.hstack([pt.B1, pt.B2]), np.vstack([pt.C1, pt.C2]),
+                              np.block([[pt.D11, pt.D12], [pt.D21, pt.D22]]), sc)
+    m1, m2, p1, p2 = pt.dims
+    cp = Partition(a, b[:, :m1], b[:, m1:], c[:p1], c[p1:], d[:p1, :m1], d[:p1, m1:],
+                   d[p1:, :m1], d[p1:, m1:], 0)
+    return cp, sc
+
+
+def _similarity(pt: Partition, t: np.ndarray, ti: np.ndarray) -> Partition:
+    return pt.replace(A=ti @ pt.A @ t, B1=ti @ pt.B1, B2=ti @ pt.B2, C1=pt.C1 @ t, C2=pt.C2 @ t)
+
+
+def _balance(pt: Partition) -> Partition:
+    if pt.n == 0:
+        return pt
+    b = np.hstack([pt.B1, pt.B2])
+    c = np.vstack([pt.C1, pt.C2])
+    k = max(b.shape[1], c.shape[0])
+    m = np.zeros((pt.n + k, pt.n + k))
+    m[: pt.n, : pt.n] = pt.A
+    m[: pt.n, pt.n : pt.n + b.shape[1]] = b
+    m[pt.n : pt.n + c.shape[0], : pt.n] = c
+    _, (sc, _) = sla.matrix_balance(m, permute=False, separate=True)
+    d = sc[: pt.n] / sc[pt.n :].mean() if k else sc[: pt.n]
+    return _similarity(pt, np.diag(d), np.diag(1.0 / d))
+
+
+def _gramian_scaling(pt: Partition, ak, bk, ck, dk, reg: float = 1e-6) -> Partition | None:
+    """State coordinates in which a near-optimal closed loop has unit Gramian (plant block)."""
+    n = pt.n
+    acl = np.block([[pt.A + pt.B2 @ dk @ pt.C2, pt.B2 @ ck], [bk @ pt.C2, ak]])
+    bcl = np.vstack([pt.B1 + pt.B2 @ dk @ pt.D21, bk @ pt.D21])
+    if np.max(np.linalg.eigvals(acl).real) >= 0:
+        return None
+    try:
+        w = sla.solve_continuous_lyapunov(acl, -bcl @ bcl.T)[:n, :n]
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    w = 0.5 * (w + w.T)
+    lam = np.linalg.eigvalsh(w)
+    w = w + reg * max(float(lam[-1]), 1e-300) * np.eye(n)
+    try:
+        t = np.linalg.cholesky(w)
+    except np.linalg.LinAlgError:
+        return None
+    ti = sla.solve_triangular(t, np.eye(n), lower=True)
+    return _similarity(pt, t, ti)
+
+
+def _gramian_scaling_discrete(P, base: Partition, K, nmeas, ncon, reg: float = 1e-6):
+    """Discrete analogue of :func:`_gramian_scaling` (closed loop on the original plant)."""
+    n = base.n
+    cl = lft(P, K, nmeas, ncon)
+    acl = np.asarray(cl.A, dtype=float)
+    bcl = np.asarray(cl.B, dtype=float)
+    if spectral_bound(acl, True) >= 1.0:
+        return None
+    w = sla.solve_discrete_lyapunov(acl, bcl @ bcl.T)[:n, :n]
+    w = 0.5 * (w + w.T)
+    lam = np.linalg.eigvalsh(w)
+    w = w + reg * max(float(lam[-1]), 1e-300) * np.eye(n)
+    try:
+        t = np.linalg.cholesky(w)
+    except np.linalg.LinAlgError:
+        return None
+    ti = sla.solve_triangular(t, np.eye(n), lower=True)
+    return _similarity(base, t, ti)
+
+
+def _scale_z(pt: Partition, g0: float) -> Partition:
+    return pt.replace(C1=pt.C1 / g0, D11=pt.D11 / g0, D12=pt.D12 / g0)
+
+
+def _descriptor_to_ss(ek, ak, bk, ck, dk, sc: float | None):
+    """Continuous descriptor controller -> standard form (continuous, or discrete by the
+    bilinear map ``s = sc (z - 1)/(z + 1)``, which needs only ``sc E - A`` invertible)."""
+    if ak.size == 0:
+        return ak, bk, ck, dk
+    if sc is None:
+        return np.linalg.solve(ek, ak), np.linalg.solve(ek, bk), ck, dk
+    lu = sla.lu_factor(sc * ek - ak)
+    ad = sla.lu_solve(lu, sc * ek + ak)
+    bd = sla.lu_solve(lu, bk)
+    cd = ck @ (np.eye(ak.shape[0]) + ad)
+    return ad, bd, cd, dk + ck @ bd
+
+
+def _restore_d22(ak, bk, ck, dk, d22):
+    """``K = K0 (I + D22 K0)^{-1}`` in state space (K0 designed for ``D22 = 0``)."""
+    if not np.any(d22):
+        return ak, bk, ck, dk
+    e = np.linalg.inv(np.eye(dk.shape[0]) + dk @ d22)
+    return (ak - bk @ d22 @ e @ ck, bk @ (np.eye(d22.shape[0]) - d22 @ e @ dk), e @ ck, e @ dk)
+
+
+def _certify(P, K, nmeas, ncon, claimed: float, tol: float, resid: float | None):
+    cl = lft(P, K, nmeas, ncon)
+    disc = cl.dt not in (0, None, False)
+    a = np.asarray(cl.A, dtype=float)
+    sb = spectral_bound(a, disc)
+    stable = bool(sb < 1.0) if disc else bool(sb < 0.0)
+    norm = hinf_norm(cl) if stable else np.inf
+    cert = Certificate(float(sb), stable, float(norm), float(claimed), float(tol), resid)
+    return cl, cert
+
+
+def hinfsyn(
+    P: control.StateSpace,
+    nmeas: int,
+    ncon: int,
+    *,
+    method: str = "lmi",
+    solver: str = "CLARABEL",
+    gamma_tol: float = 1e-4,
+    regularisation: float = 1e-6,
+    domain: str = "discrete",
+) -> HinfResult:
+    """H-infinity synthesis with an independently certified result.
+
+    Minimises ``||F_l(P, K)||_inf`` over internally stabilising ``K`` (``u = K y``; the
+    last ``ncon`` inputs of ``P`` are controls, its last ``nmeas`` outputs measurements).
+    This is the synthesis step of de Rozario et al. (IFAC 2017), applied to the preview
+    plant of their eq. (9) to minimise the spatial norm of eq. (7).
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        Generalized plant, continuous (``dt = 0``) or discrete (``dt = Ts``).
+    nmeas, ncon : int
+        Number of measurements and controls (``1 <= . < number of outputs/inputs``).
+    method : {"lmi", "riccati"}
+        ``"lmi"``: bounded-real-lemma elimination LMIs (Gahinet & Apkarian 1994) solved
+        with cvxpy, gamma minimised directly. ``"riccati"``: Glover & Doyle (1988)
+        two-Riccati gamma-iteration (geometric bisection, bounded steps).
+    solver : str
+        cvxpy SDP solver for ``method="lmi"`` (``"CLARABEL"``, ``"SCS"``, ...). Ignored
+        for ``"riccati"``.
+    gamma_tol : float
+        Relative gamma accuracy (bisection width / LMI back-off) and certification
+        tolerance.
+    regularisation : float
+        Relative ``eps`` of the output/input augmentation used by the Riccati method for
+        singular problems (rank-deficient ``D12``/``D21`` after the bilinear map).
+    domain : {"discrete", "continuous"}
+        For discrete plants and ``method="lmi"``: pose the LMIs in discrete time (DESIGN
+        section 8 formulas, default) or in the bilinear continuous domain. The latter is
+        degenerate when the optimal controller has a pole at ``z = -1`` (it maps to
+        ``s = infinity``; e.g. the SB10DD example), the former when poles crowd ``z = 1``
+        without state scaling. Ignored for continuous plants.
+
+    Returns
+    -------
+    HinfResult
+        Controller with the plant's ``dt``, certified gamma, closed loop, certificate.
+
+    Raises
+    ------
+    InputError
+        Bad plant, ``nmeas``, ``ncon``, ``method``, ``solver`` or ``gamma_tol``.
+    InfeasibleError
+        No stabilising controller exists (the message points at the failing assumption).
+    SolverError
+        The numerical solver failed (status and what to try are in the message).
+    CertificateError
+        The controller failed independent verification (unstable closed loop or norm
+        above the claimed bound).
+
+    References
+    ----------
+    P. Gahinet and P. Apkarian, Int. J. Robust Nonlinear Control 4 (1994) 421-448.
+    K. Glover and J. C. Doyle, Systems & Control Letters 11 (1988) 167-172.
+    N. A. Bruinsma and M. Steinbuch, Systems & Control Letters 14 (1990) 287-293 (the
+    norm used for the certificate).
+    E. de Rozario et al., "Global feedforward control of spatio-temporal mechanical
+    systems", IFAC 2017, eqs. (7), (9).
+    """
+    t0 = time.perf_counter()
+    validate_plant(P, nmeas, ncon)
+    if not isinstance(method, str) or method.lower() not in _METHODS:
+        raise fail("method", f"one of {list(_METHODS)}", repr(method))
+    method = method.lower()
+    solver_name = check_solver(solver) if method == "lmi" else None
+    gamma_tol = check_positive("gamma_tol", gamma_tol)
+    if gamma_tol >= 1.0:
+        raise fail("gamma_tol", "a relative tolerance below 1", gamma_tol)
+    regularisation = check_positive("regularisation", regularisation)
+    if domain not in ("discrete", "continuous"):
+        raise fail("domain", "'discrete' or 'continuous'", repr(domain))
+
+    from .assumptions import infeasibility_hint
+
+    pt = partition(P, nmeas, ncon)
+    ptc, sc = _to_continuous(pt)
+    d22 = ptc.D22.copy()
+    work = _balance(ptc.replace(D22=np.zeros_like(ptc.D22)))
+
+    def run_riccati(w: Partition, tol: float):
+        try:
+            return riccati_continuous(w, gamma_tol=tol, regularisation=regularisation)
+        except InfeasibleError as exc:
+            hint = infeasibility_hint(P, nmeas, ncon)
+            raise InfeasibleError(f"{exc}. {hint}".strip()) from None
+
+    resid = None
+    if method == "riccati":
+        out = run_riccati(work, gamma_tol)
+        ek = out.ek
+        ak, bk, ck, dk = out.ak, out.bk, out.ck, out.dk
+        claimed = out.gamma
+        glow = None if out.regularised else out.gamma_lower
+        status = "converged_regularised" if out.regularised else "converged"
+        iters = out.iterations
+    else:
+        lmi_discrete = pt.discrete and domain == "discrete"
+        base = pt.replace(D22=np.zeros_like(pt.D22)) if lmi_discrete else work
+        g0 = 1.0
+        try:
+            pre = riccati_continuous(work, gamma_tol=1e-2, regularisation=regularisation)
+            g0 = pre.gamma
+            if lmi_discrete:
+                kp = _restore_d22(*_descriptor_to_ss(pre.ek, pre.ak, pre.bk, pre.ck, pre.dk, sc),
+                                  d22)
+                scaled = _gramian_scaling_discrete(P, base, make_ss(*kp, P.dt), nmeas, ncon)
+            else:
+                ek0 = pre.ek
+                a0, b0 = np.linalg.solve(ek0, pre.ak), np.linalg.solve(ek0, pre.bk)
+                scaled = _gramian_scaling(work, a0, b0, pre.ck, pre.dk)
+            if scaled is not None:
+                base = scaled
+        except (InfeasibleError, np.linalg.LinAlgError, ValueError):
+            pass  # the LMI decides feasibility itself; only the preconditioning is lost
+        if not np.isfinite(g0) or g0 <= 0:
+            g0 = 1.0
+        try:
+            lo = lmi_continuous(_scale_z(base, g0), solver=solver_name, gamma_tol=gamma_tol,
+                                discrete=lmi_discrete)
+        except InfeasibleError as exc:
+            hint = infeasibility_hint(P, nmeas, ncon)
+            raise InfeasibleError(f"{exc}. {hint}".strip()) from None
+        ek = np.eye(lo.ak.shape[0])
+        ak, bk, ck, dk = lo.ak, lo.bk, lo.ck, lo.dk
+        claimed = lo.gamma * g0
+        glow = lo.gamma_opt * g0
+        status = lo.status
+        iters = lo.iterations
+        resid = lo.residual
+        if lmi_discrete:
+            sc = None  # controller is already discrete
+            d22 = pt.D22
+    if sc is not None:
+        try:
+            ak, bk, ck, dk = _descriptor_to_ss(ek, ak, bk, ck, dk, sc)
+        except (np.linalg.LinAlgError, ValueError):
+            raise SolverError(
+                "controller has a pole at s = 2/Ts, which has no discrete counterpart; "
+                "retry with a slightly different gamma_tol"
+            ) from None
+    else:
+        ak, bk, ck, dk = _descriptor_to_ss(ek, ak, bk, ck, dk, None)
+    # the bilinear map commutes with the constant D22 shift, so restore it last
+    ak, bk, ck, dk = _restore_d22(ak, bk, ck, dk, d22)
+    K = make_ss(ak, bk, ck, dk, P.dt)
+    cl, cert = _certify(P, K, nmeas, ncon, claimed, max(gamma_tol, 1e-6), resid)
+    if not cert.ok:
+        raise CertificateError(
+            f"{method} controller failed verification: closed loop "
+            f"{'stable' if cert.stable else 'UNSTABLE'} (spectral bound {cert.spectral_bound:.6g}),"
+            f" recomputed norm {cert.norm:.8g} vs claimed {claimed:.8g} (tol {gamma_tol:g}); "
+            "try the other method, a different solver or a larger gamma_tol"
+        )
+    return HinfResult(
+        K=K,
+        gamma=cert.norm,
+        gamma_lower=glow,
+        closed_loop=cl,
+        method=method,
+        solver=solver_name,
+        status=status,
+        iterations=int(iters),
+        wall_time=time.perf_counter() - t0,
+        certificate=cert,
+    )

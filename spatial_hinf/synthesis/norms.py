@@ -1,0 +1,175 @@
+"""Independent H-infinity norm (Bruinsma & Steinbuch 1990 level-set iteration).
+
+The norm is computed with its own algorithm, never with the synthesis code, so
+that it can certify controllers (DESIGN section 8: "never trust a solver's word").
+
+References
+----------
+N. A. Bruinsma and M. Steinbuch, "A fast algorithm to compute the H-infinity norm
+of a transfer function matrix", Systems & Control Letters 14 (1990) 287-293.
+S. Boyd, V. Balakrishnan and P. Kabamba, "A bisection method for computing the
+H-infinity norm of a transfer matrix", Math. Control Signals Systems 2 (1989).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import control
+import numpy as np
+import scipy.linalg as sla
+from scipy.optimize import minimize_scalar
+
+from .._validate import as_array, check_positive, fail
+from ._common import bilinear_d2c, is_discrete, spectral_bound, ss_data
+
+__all__ = ["hinf_norm", "sigma_max"]
+
+_MAX_ITER = 60
+
+
+def sigma_max(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, omega: float) -> float:
+    """Largest singular value of ``D + C (j omega I - A)^{-1} B`` (continuous time)."""
+    n = a.shape[0]
+    if n == 0:
+        g = d.astype(complex)
+    else:
+        try:
+            g = d + c @ np.linalg.solve(1j * omega * np.eye(n) - a, b)
+        except np.linalg.LinAlgError:
+            return np.inf
+    if g.size == 0:
+        return 0.0
+    return float(np.linalg.norm(g, 2))
+
+
+def _imag_axis_freqs(a, b, c, d, gamma: float) -> np.ndarray:
+    """Frequencies where ``gamma`` is a singular value of G(j omega) (eq. (3) of BS90)."""
+    n = a.shape[0]
+    p, m = d.shape
+    r = d.T @ d - gamma**2 * np.eye(m)
+    s = d @ d.T - gamma**2 * np.eye(p)
+    ri = np.linalg.inv(r)
+    si = np.linalg.inv(s)
+    h = np.block(
+        [
+            [a - b @ ri @ d.T @ c, -gamma * b @ ri @ b.T],
+            [gamma * c.T @ si @ c, -a.T + c.T @ d @ ri @ b.T],
+        ]
+    )
+    ev = sla.eigvals(h)
+    scale = max(1.0, float(np.max(np.abs(ev)))) if ev.size else 1.0
+    tol = 1e-6 * np.abs(ev) + 1e-11 * scale
+    hit = np.abs(ev.real) <= tol
+    w = np.abs(ev[hit].imag)
+    del n
+    return np.unique(np.round(w, 14))
+
+
+def _hinf_continuous(a, b, c, d, rtol: float) -> tuple[float, float]:
+    """Return ``(norm, peak frequency)`` of a stable continuous system."""
+    n = a.shape[0]
+    dnorm = float(np.linalg.norm(d, 2)) if d.size else 0.0
+    if n == 0 or b.size == 0 or c.size == 0:
+        return dnorm, np.inf
+    # Initial lower bound: DC, infinity, and the pole frequencies (BS90 Sec. 3).
+    poles = np.linalg.eigvals(a)
+    cand = [0.0]
+    cand += list(np.abs(poles.imag[poles.imag > 0]))
+    cand += list(np.abs(poles))
+    best, wbest = dnorm, np.inf
+    for w in cand:
+        v = sigma_max(a, b, c, d, w)
+        if v > best:
+            best, wbest = v, w
+    if best == 0.0:
+        return 0.0, 0.0
+    for _ in range(_MAX_ITER):
+        gamma = (1.0 + 2.0 * rtol) * best
+        w = _imag_axis_freqs(a, b, c, d, gamma)
+        if w.size == 0:
+            break
+        ws = np.sort(w)
+        if ws.size == 1:
+            mids = ws
+        else:
+            mids = 0.5 * (ws[:-1] + ws[1:])
+        improved = False
+        for wm in mids:
+            v = sigma_max(a, b, c, d, wm)
+            if v > best:
+                best, wbest, improved = v, wm, True
+        if not improved:
+            break
+    # Local polish of the peak (guards against a pair of imaginary eigenvalues that rounding
+    # pushed off the axis when gamma is just below the peak).
+    if np.isfinite(wbest):
+        lo, hi = (0.0, 1e-6) if wbest == 0 else (wbest * (1 - 1e-3), wbest * (1 + 1e-3))
+        res = minimize_scalar(lambda x: -sigma_max(a, b, c, d, x), bounds=(lo, hi),
+                              method="bounded", options={"xatol": 1e-12 * max(1.0, hi)})
+        if -res.fun > best:
+            best, wbest = float(-res.fun), float(res.x)
+    return best * (1.0 + 2.0 * rtol), wbest
+
+
+def hinf_norm(sys: Any, *, rtol: float = 1e-9) -> float:
+    """H-infinity norm of a continuous or discrete ``control.StateSpace``.
+
+    Continuous systems use the Hamiltonian level-set iteration of Bruinsma &
+    Steinbuch (1990) (Boyd-Balakrishnan-Kabamba 1989): at a level ``gamma`` the
+    imaginary eigenvalues of the Hamiltonian (BS90 eq. (3)) are the frequencies where
+    ``gamma`` is a singular value of ``G(j omega)``; the level is raised to the largest
+    singular value at the interval midpoints until no crossing remains, then the peak is
+    polished locally. Discrete systems are mapped exactly to continuous time with the
+    bilinear map ``s = (z - 1)/(z + 1)`` (unit circle onto the imaginary axis, so the
+    norm is unchanged) instead of a symplectic pencil. The iteration count is bounded.
+
+    Parameters
+    ----------
+    sys : control.StateSpace or array_like
+        The system (a matrix is a static gain).
+    rtol : float
+        Relative accuracy; the returned value is an upper bound ``(1 + 2 rtol)`` above
+        the best frequency-response value found.
+
+    Returns
+    -------
+    float
+        The norm; ``inf`` for unstable (or marginally stable) systems.
+
+    Raises
+    ------
+    InputError
+        If ``sys`` is not a state-space system or matrix, or has non-finite entries.
+    """
+    rtol = check_positive("rtol", rtol)
+    if not isinstance(sys, control.StateSpace):
+        if isinstance(sys, control.LTI):
+            raise fail("sys", "a control.StateSpace or a matrix", type(sys).__name__)
+        dmat = np.atleast_2d(as_array("sys", sys, ndim=(0, 1, 2)))
+        return float(np.linalg.norm(dmat, 2)) if dmat.size else 0.0
+    a, b, c, d = ss_data(sys)
+    for nm, mat in (("sys.A", a), ("sys.B", b), ("sys.C", c), ("sys.D", d)):
+        as_array(nm, mat)
+    disc = is_discrete(sys)
+    if a.shape[0] and spectral_bound(a, disc) >= (1.0 if disc else 0.0):
+        return np.inf
+    if disc:
+        a, b, c, d = bilinear_d2c(a, b, c, d)
+    if a.shape[0] and spectral_bound(a, False) >= 0.0:
+        return np.inf
+    return float(_hinf_continuous(a, b, c, d, rtol)[0])
+
+
+def hinf_norm_peak(sys: control.StateSpace, *, rtol: float = 1e-9) -> tuple[float, float]:
+    """Like :func:`hinf_norm` but also return the peak frequency (rad/s, or rad/sample)."""
+    a, b, c, d = ss_data(sys)
+    disc = is_discrete(sys)
+    if a.shape[0] and spectral_bound(a, disc) >= (1.0 if disc else 0.0):
+        return np.inf, np.nan
+    if disc:
+        a, b, c, d = bilinear_d2c(a, b, c, d)
+    val, w = _hinf_continuous(a, b, c, d, rtol)
+    if disc:
+        w = 2.0 * np.arctan(w) if np.isfinite(w) else np.pi
+    return float(val), float(w)

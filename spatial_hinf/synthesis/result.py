@@ -1,0 +1,86 @@
+"""Immutable results of :func:`~spatial_hinf.synthesis.hinfsyn` and their certificates."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+
+__all__ = ["Certificate", "HinfResult"]
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Independent verification of a controller (DESIGN section 8).
+
+    Attributes
+    ----------
+    spectral_bound : float
+        Spectral radius (discrete) or spectral abscissa (continuous) of the closed loop.
+    stable : bool
+        ``spectral_bound < 1`` (discrete) or ``< 0`` (continuous).
+    norm : float
+        Closed-loop H-infinity norm recomputed by :func:`~spatial_hinf.synthesis.hinf_norm`.
+    gamma_claimed : float
+        The bound the synthesis method claimed.
+    tol : float
+        Relative tolerance of the check ``norm <= gamma_claimed (1 + tol)``.
+    lmi_residual : float or None
+        Minimum eigenvalue margin of the controller bounded-real LMI (LMI method only;
+        positive means strictly feasible).
+    """
+
+    spectral_bound: float
+    stable: bool
+    norm: float
+    gamma_claimed: float
+    tol: float
+    lmi_residual: float | None = None
+
+    @property
+    def ok(self) -> bool:
+        """True when the closed loop is stable and the norm bound holds."""
+        return bool(self.stable and self.norm <= self.gamma_claimed * (1.0 + self.tol))
+
+
+@dataclass(frozen=True)
+class HinfResult:
+    """A certified H-infinity controller.
+
+    Attributes
+    ----------
+    K : control.StateSpace
+        Controller ``u = K y`` with the plant's ``dt``.
+    gamma : float
+        Certified achieved norm ``||F_l(P, K)||_inf`` (independently recomputed).
+    gamma_lower : float or None
+        Lower bound on the optimal gamma where the method provides one (Riccati: the
+        largest rejected bisection level; LMI: the elimination-LMI optimum, exact up to
+        the solver tolerance), else ``None``.
+    closed_loop : control.StateSpace
+        ``F_l(P, K)`` from ``w`` to ``z``.
+    method : str
+        ``"lmi"`` or ``"riccati"``.
+    solver : str or None
+        cvxpy solver name (LMI) or ``None``.
+    status : str
+        ``"optimal"``, ``"optimal_inaccurate"`` (LMI), ``"converged"`` or
+        ``"converged_regularised"`` (Riccati).
+    iterations : int
+        Solver iterations (LMI) or gamma levels tested (Riccati).
+    wall_time : float
+        Seconds spent in :func:`hinfsyn`.
+    certificate : Certificate
+        The independent verification.
+    """
+
+    K: control.StateSpace
+    gamma: float
+    gamma_lower: float | None
+    closed_loop: control.StateSpace
+    method: str
+    solver: str | None
+    status: str
+    iterations: int
+    wall_time: float
+    certificate: Certificate
