@@ -1,0 +1,903 @@
+"""Step I1: structured least-squares modal fit of a MIMO FRF (paper Sec. 3.2, eqs. 2-4).
+
+Model per frequency line ``omega_k`` (DESIGN.md section 4)::
+
+    H(omega_k) = L_hat (Omega^2 - omega_k^2 I + j omega_k D_m)^{-1} R  +  D_res
+
+with ``n_rigid`` rigid-body modes at ``omega = 0`` enforced a priori (their
+response is ``-1/omega^2``), ``D_m`` modal (``diag(2 zeta_i omega_i)``) or a full
+symmetric viscous matrix on the flexible block, and ``D_res`` an optional real
+*upper residual* (one constant per channel) that absorbs the quasi-static response
+of the modes above the band. ``D_res`` is part of the fit, not of the returned
+:class:`~spatial_hinf.modal.ModalModel` (it is reported in :attr:`ModalFit.residual`).
+
+Algorithm
+---------
+1. **Start values from the data alone.** Poles from the peaks of the complex mode
+   indicator function (largest singular value of ``H`` per line) with half-power
+   damping; residues by a weighted least-squares frequency-domain (LSFD) fit on
+   that pole basis (one small real normal equation per channel); a rank-1 SVD of
+   each flexible residue gives ``l_i r_i^T``, a least-squares fit of the rigid
+   residue on the affine shapes gives the rigid input rows.
+2. **Levenberg-Marquardt on the full structured model** (all of ``omega``,
+   ``D_m``, ``R``, ``L_hat``, ``D_res``). The FRF is written on a pole basis:
+   with the quadratic eigenpairs ``(lambda_r, v_r)`` of ``s^2 I + s D_m + Omega^2``,
+   ``G(s) = sum_r v_r v_r^T / (a_r (s - lambda_r))``, and every derivative of
+   ``H`` with respect to a parameter is, by partial fractions, a combination of the
+   ``4 n_flex + 2`` functions ``1/(s - lambda_r)``, ``1/(s - lambda_r)^2``,
+   ``-1/omega^2`` and ``1``. Hence the Gauss-Newton matrix ``J^T W J`` is
+   assembled from per-channel *moment matrices* of these functions, at a cost of
+   ``O(n_freq n_out n_in (4 n_flex)^2)`` per iteration and without ever forming
+   the ``(2 n_freq n_out n_in) x n_par`` Jacobian. The ``L_hat`` rows and
+   ``D_res`` rows are local to one output: the normal matrix is block-arrow
+   shaped, and eliminating those blocks is exactly the variable projection of
+   Golub & Pereyra (1973) in its Gauss-Newton (Kaufman) form -- the outputs enter
+   only through one shared small system, so the cost is linear in ``n_out``.
+   ``scipy.optimize.least_squares`` is not used because it needs the explicit
+   Jacobian (about 1.3 M x 560 entries for the benchmark).
+
+Weights: ``"relative"`` divides each entry by the measured ``|H|`` (the error is
+a relative error per entry); ``"variance"`` divides by the noise standard
+deviation ``sqrt(frf.variance)`` (maximum likelihood for Gaussian noise);
+``"none"`` leaves the residual unweighted (swamped by the ``1/omega^2`` rigid-body
+region at low frequency -- not recommended).
+
+Normalisation (only ``l_i r_i^T`` is identifiable for modal damping):
+rigid-body shapes are exactly ``1, x - x_c, y - y_c`` (``rigid_shapes="affine"``,
+``(x_c, y_c)`` the centre of the bounding box of ``frf.output_xy`` unless
+``center=`` is given), so the rigid rows of ``R`` are in the same units as the
+truth of :class:`~spatial_hinf.wafer_stage.WaferStage`. Flexible modes (modal
+damping) have unit peak ``max_s |L_hat[s, i]| = 1`` with the largest-magnitude
+entry positive. With ``damping="viscous"`` per-mode scaling is *not* free (it
+would make ``D_m`` non-symmetric): only one common scale of the flexible block
+is, fixed so that the geometric mean over flexible modes of
+``rms(L_hat[:, i]) / rms(R[i, :])`` is 1 (for point sensors and point forces this
+approximates mass normalisation); signs as for modal damping.
+
+References
+----------
+G. H. Golub and V. Pereyra, "The differentiation of pseudo-inverses and nonlinear
+least squares problems whose variables separate", SIAM J. Numer. Anal. 10(2),
+1973, doi:10.1137/0710036.
+P. Guillaume, P. Verboven, S. Vanlanduit, H. Van der Auweraer, B. Peeters,
+"A poly-reference implementation of the least-squares complex frequency-domain
+estimator", IMAC 2003 (the LSCF/LSFD baseline).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.signal
+
+from ._validate import as_array, fail, readonly
+from .modal import FrequencyResponse, ModalModel
+
+__all__ = ["fit_modal", "ModalFit", "ModeFit"]
+
+_DAMPING = ("modal", "viscous")
+_WEIGHTS = ("relative", "variance", "none")
+_RIGID = ("affine", "free")
+_RESIDUAL = ("pseudo-mode", "constant", "none")
+
+
+# ----------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class ModeFit:
+    """One row of the per-mode table of a :class:`ModalFit`.
+
+    Attributes
+    ----------
+    mode : int
+        Mode index in the model (0-based; rigid-body modes first).
+    kind : str
+        ``"rigid"`` or ``"flexible"``.
+    freq_hz : float
+        Undamped natural frequency ``omega_i / (2 pi)`` in Hz (0 for rigid modes).
+    zeta : float
+        Damping ratio ``D_m[i, i] / (2 omega_i)`` (0 for rigid modes).
+    error_without : float
+        Overall relative FRF error of the fit with this mode's term removed
+        (nothing re-estimated).
+    contribution : float
+        ``error_without - error``: how much the mode improves the fit.
+    energy : float
+        Share of the weighted energy of the fitted FRF carried by this mode's
+        term alone (``||W H_i||^2 / sum_j ||W H_j||^2``).
+    """
+
+    mode: int
+    kind: str
+    freq_hz: float
+    zeta: float
+    error_without: float
+    contribution: float
+    energy: float
+
+
+@dataclass(frozen=True)
+class ModalFit:
+    """Result of :func:`fit_modal`.
+
+    Attributes
+    ----------
+    model : ModalModel
+        The identified model of eqs. (2), (4) (``n_rigid`` rigid modes first,
+        ``sensor_xy = frf.output_xy``, ``actuator_xy = frf.input_xy``). Does not
+        contain the upper residual.
+    modes : tuple of ModeFit
+        Per-mode table (frequency, damping, fit contribution, energy share).
+    error : float
+        Overall relative FRF error ``sqrt(sum |W (H - H_fit)|^2 / sum |W H|^2)``
+        with the fit's weights ``W`` (for ``weights="relative"``: the RMS relative
+        error per entry), fit including the upper residual.
+    channel_error : numpy.ndarray, shape (n_out, n_in)
+        The same per channel.
+    noise_ratio : float or None
+        ``sqrt(mean(|H - H_fit|^2 / variance))``: 1 means the residual is at the
+        noise level. ``None`` when ``frf.variance`` is not given.
+    iterations : int
+        Levenberg-Marquardt iterations (of the last stage).
+    converged : bool
+        Whether the iteration met its tolerance.
+    residual : numpy.ndarray or None, shape (n_out, n_in)
+        The real upper-residual matrix ``D_res`` (``None`` if not used).
+    upper_modes : numpy.ndarray, shape (n_upper, 2)
+        Pseudo-modes of the upper residual: rows ``(frequency in Hz, damping ratio)``
+        (empty unless ``residual="pseudo-mode"``).
+    upper_residues : numpy.ndarray, shape (n_upper, n_out, n_in)
+        Their real (full-rank) residue matrices ``A_u``: the upper residual is
+        ``D_res + sum_u A_u / (omega_u^2 - omega^2 + 2 j zeta_u omega_u omega)``.
+    freq : numpy.ndarray
+        Frequency lines (Hz) used by the fit.
+    weights : str
+        Weighting used.
+    center : numpy.ndarray or None
+        Reference point ``(x_c, y_c)`` of the affine rigid-body shapes.
+    cost : float
+        Final weighted least-squares cost ``sum |W (H - H_fit)|^2``.
+    """
+
+    model: ModalModel
+    modes: tuple[ModeFit, ...]
+    error: float
+    channel_error: np.ndarray
+    noise_ratio: float | None
+    iterations: int
+    converged: bool
+    residual: np.ndarray | None
+    freq: np.ndarray = field(repr=False)
+    weights: str = "relative"
+    center: np.ndarray | None = None
+    cost: float = float("nan")
+    upper_modes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
+    upper_residues: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)), repr=False)
+
+    def predict(self, freq: np.ndarray | None = None, *, residual: bool = True) -> np.ndarray:
+        """Fitted FRF ``(n_freq, n_out, n_in)``, with the upper residual by default.
+
+        Parameters
+        ----------
+        freq : array_like, optional
+            Frequencies in Hz (default: the lines of the fit).
+        residual : bool
+            Add the upper-residual matrix (if the fit used one).
+        """
+        f = self.freq if freq is None else as_array("freq", freq, ndim=1)
+        H = self.model.frf(f)
+        if residual and self.residual is not None:
+            H = H + self.residual[None]
+        if residual:
+            w = 2 * np.pi * f[:, None, None]
+            for (fu, zu), A in zip(self.upper_modes, self.upper_residues, strict=True):
+                wu = 2 * np.pi * fu
+                H = H + A[None] / (wu ** 2 - w ** 2 + 2j * zu * wu * w)
+        return H
+
+
+# ---------------------------------------------------------------- internal structures
+@dataclass
+class _State:
+    """Parameters of the structured model (mutable, internal)."""
+
+    wf: np.ndarray          # (nf,) undamped flexible omega, rad/s
+    Dm: np.ndarray          # (nf, nf) flexible damping block
+    R: np.ndarray           # (nm, nu), rigid rows first
+    Lf: np.ndarray          # (ny, nf)
+    Lr: np.ndarray          # (ny, nr)
+    Dres: np.ndarray        # (ny, nu) (zeros if unused)
+    pm: np.ndarray          # (n_pm, 2) pseudo-modes (omega_u, d_u) of the upper residual
+    Au: np.ndarray          # (n_pm, ny, nu) their real residue matrices
+
+    def copy(self) -> _State:
+        return _State(self.wf.copy(), self.Dm.copy(), self.R.copy(), self.Lf.copy(),
+                      self.Lr.copy(), self.Dres.copy(), self.pm.copy(), self.Au.copy())
+
+
+class _Problem:
+    """Data, weights and the parameter layout of one fit."""
+
+    def __init__(self, freq: np.ndarray, H: np.ndarray, W2: np.ndarray, nr: int, nf: int,
+                 viscous: bool, free_rigid: bool, use_res: bool, n_pm: int = 0) -> None:
+        self.freq = freq
+        self.w = 2 * np.pi * freq
+        self.s = 1j * self.w
+        self.H = H
+        self.W2 = W2
+        self.nr, self.nf = nr, nf
+        self.ny, self.nu = H.shape[1], H.shape[2]
+        self.viscous = viscous
+        self.free_rigid = free_rigid
+        self.use_res = use_res
+        self.n_pm = n_pm
+        if viscous:
+            self.dpairs = [(i, j) for i in range(nf) for j in range(i, nf)]
+        else:
+            self.dpairs = [(i, i) for i in range(nf)]
+        self.n_glob = nf + len(self.dpairs) + (nr + nf) * self.nu + 2 * n_pm
+        self.n_loc = nf + (nr if free_rigid else 0) + (self.nu if use_res else 0) + n_pm * self.nu
+        self.n_par = self.n_glob + self.ny * self.n_loc
+        self.Wsum = float(np.sum(W2 * np.abs(H) ** 2))
+
+    # -- packing
+    def pack(self, st: _State) -> np.ndarray:
+        d = np.array([st.Dm[i, j] for i, j in self.dpairs])
+        loc = [st.Lf]
+        if self.free_rigid:
+            loc.append(st.Lr)
+        if self.use_res:
+            loc.append(st.Dres)
+        loc.extend(st.Au[: self.n_pm])
+        pm = st.pm[: self.n_pm].ravel()
+        return np.concatenate([st.wf, d, st.R.ravel(), pm, np.hstack(loc).ravel()])
+
+    def unpack(self, x: np.ndarray, ref: _State) -> _State:
+        nf, nr, nu, ny = self.nf, self.nr, self.nu, self.ny
+        i = 0
+        wf = x[i:i + nf].copy()
+        i += nf
+        Dm = np.zeros((nf, nf))
+        for (a, b), v in zip(self.dpairs, x[i:i + len(self.dpairs)], strict=True):
+            Dm[a, b] = Dm[b, a] = v
+        i += len(self.dpairs)
+        R = x[i:i + (nr + nf) * nu].reshape(nr + nf, nu).copy()
+        i += (nr + nf) * nu
+        npm = self.n_pm
+        pm = x[i:i + 2 * npm].reshape(npm, 2).copy()
+        i += 2 * npm
+        loc = x[i:].reshape(ny, self.n_loc)
+        Lf = loc[:, :nf].copy()
+        j = nf
+        Lr = ref.Lr.copy()
+        if self.free_rigid:
+            Lr = loc[:, j:j + nr].copy()
+            j += nr
+        Dres = np.zeros((ny, nu))
+        if self.use_res:
+            Dres = loc[:, j:j + nu].copy()
+            j += nu
+        Au = loc[:, j:j + npm * nu].reshape(ny, npm, nu).transpose(1, 0, 2).copy()
+        return _State(wf, Dm, R, Lf, Lr, Dres, pm, Au)
+
+    # -- model on the pole basis
+    def poles(self, st: _State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Quadratic eigenpairs ``(lam, V, a)``: ``G(s) = V diag(1/(a (s - lam))) V^T``."""
+        nf = self.nf
+        if nf == 0:
+            return np.zeros(0, complex), np.zeros((0, 0), complex), np.zeros(0, complex)
+        A = np.block([[np.zeros((nf, nf)), np.eye(nf)], [-np.diag(st.wf ** 2), -st.Dm]])
+        lam, X = np.linalg.eig(A)
+        V = X[:nf]
+        a = 2 * lam * np.einsum("ir,ir->r", V, V) + np.einsum("ir,ij,jr->r", V, st.Dm, V)
+        return lam, V, a
+
+    def basis(self, lam: np.ndarray, pm: np.ndarray) -> np.ndarray:
+        """``(n_freq, 4 nf + 2 + 3 n_pm)``: ``1/(s - lam_r)``, ``1/(s - lam_r)^2``,
+        ``-1/w^2``, ``1``, then per pseudo-mode ``g_u = 1/(w_u^2 - w^2 + j w d_u)`` and its
+        derivatives with respect to ``w_u`` and ``d_u``."""
+        w = self.w[:, None]
+        b1 = 1.0 / (self.s[:, None] - lam[None, :])
+        gu = 1.0 / (pm[None, :, 0] ** 2 - w ** 2 + 1j * w * pm[None, :, 1])
+        return np.hstack([b1, b1 ** 2, (-1.0 / w ** 2).astype(complex),
+                          np.ones((self.w.size, 1), complex), gu,
+                          -2 * pm[None, :, 0] * gu ** 2, -1j * w * gu ** 2])
+
+    def model_coef(self, st: _State, lam, V, a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Model coefficients ``C[o, u, p]`` on the basis, ``P = L V / a``, ``Q = R^T V / a``."""
+        n2 = lam.size
+        P = (st.Lf @ V) / a[None, :]                       # (ny, 2nf)
+        Q = (st.R[self.nr:].T @ V) / a[None, :]            # (nu, 2nf)
+        npm = self.n_pm
+        C = np.zeros((self.ny, self.nu, 2 * n2 + 2 + 3 * npm), complex)
+        C[:, :, :n2] = P[:, None, :] * (Q * a[None, :])[None, :, :]
+        C[:, :, 2 * n2] = st.Lr @ st.R[:self.nr]
+        C[:, :, 2 * n2 + 1] = st.Dres
+        C[:, :, 2 * n2 + 2:2 * n2 + 2 + npm] = st.Au.transpose(1, 2, 0)
+        return C, P, Q
+
+    def predict(self, st: _State) -> np.ndarray:
+        lam, V, a = self.poles(st)
+        C, _, _ = self.model_coef(st, lam, V, a)
+        B = self.basis(lam, st.pm)
+        return (B @ C.reshape(-1, C.shape[2]).T).reshape(-1, self.ny, self.nu)
+
+    def cost(self, st: _State) -> float:
+        r = self.H - self.predict(st)
+        return float(np.sum(self.W2 * (r.real ** 2 + r.imag ** 2)))
+
+    # -- Gauss-Newton system
+    def normal_equations(self, st: _State) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(J^T W J, J^T W r, cost)`` assembled from moment matrices."""
+        nf, nr, nu, ny = self.nf, self.nr, self.nu, self.ny
+        lam, V, a = self.poles(st)
+        n2 = lam.size
+        C, P, Q = self.model_coef(st, lam, V, a)
+        B = self.basis(lam, st.pm)
+        npb = B.shape[1]
+        rig, con = 2 * n2, 2 * n2 + 1
+        Hm = (B @ C.reshape(-1, npb).T).reshape(-1, ny, nu)
+        r = self.H - Hm
+        Wr = self.W2 * r
+        cost = float(np.sum(self.W2 * (r.real ** 2 + r.imag ** 2)))
+        # moments M[c, p, q] = sum_k W2[k, c] conj(B_p) B_q ; N[c, p] = sum_k conj(B_p) W2 r
+        iu = np.triu_indices(npb)
+        BB = (B.conj()[:, iu[0]] * B[:, iu[1]])
+        W2c = self.W2.reshape(self.W2.shape[0], -1)
+        Mt = W2c.T @ BB.real + 1j * (W2c.T @ BB.imag)
+        M = np.zeros((ny * nu, npb, npb), complex)
+        M[:, iu[0], iu[1]] = Mt
+        M[:, iu[1], iu[0]] = Mt.conj()
+        M = M.reshape(ny, nu, npb, npb)
+        N = (B.conj().T @ Wr.reshape(Wr.shape[0], -1)).T.reshape(ny, nu, npb)
+
+        # ---- global Jacobian coefficients Cg[a, o, u, p]
+        E = lam[:, None] - lam[None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            E = np.where(np.abs(E) > 1e-12 * np.abs(lam).max(initial=1.0), 1.0 / E, 0.0)
+        blocks = []
+        if nf:
+            # what[theta, r, t] = v_r^T dZhat v_t, c(s) = 1 (omega) or s (damping)
+            w_om = np.einsum("n,nr,nt->nrt", 2 * st.wf, V, V)
+            w_d = np.array([np.outer(V[i], V[j]) + (np.outer(V[j], V[i]) if i != j else 0)
+                            for i, j in self.dpairs]).reshape(-1, n2, n2)
+            for what, cs in ((w_om, False), (w_d, True)):
+                WE = what * E[None]
+                t1 = P[None, :, None, :] * np.einsum("aqt,ut->auq", WE, Q)[:, None, :, :]
+                t2 = Q[None, None, :, :] * np.einsum("arq,or->aoq",
+                                                     what * E.T[None], P)[:, :, None, :]
+                S = t1 + t2
+                X = P[None, :, None, :] * np.einsum("aqq->aq", what)[:, None, None, :] \
+                    * Q[None, None, :, :]
+                cg = np.zeros((what.shape[0], ny, nu, npb), complex)
+                if cs:
+                    cg[..., :n2] = -(lam * S + X)
+                    cg[..., n2:2 * n2] = -(lam * X)
+                else:
+                    cg[..., :n2] = -S
+                    cg[..., n2:2 * n2] = -X
+                blocks.append(cg)
+        # R rows: rigid then flexible
+        cR = np.zeros(((nr + nf) * nu, ny, nu, npb), complex)
+        for m in range(nr + nf):
+            for u in range(nu):
+                k = m * nu + u
+                if m < nr:
+                    cR[k, :, u, rig] = st.Lr[:, m]
+                else:
+                    cR[k, :, u, :n2] = P * V[m - nr][None, :]
+        blocks.append(cR)
+        npm = self.n_pm
+        for k in range(npm):
+            c = np.zeros((2, ny, nu, npb), complex)
+            c[0, :, :, 2 * n2 + 2 + npm + k] = st.Au[k]
+            c[1, :, :, 2 * n2 + 2 + 2 * npm + k] = st.Au[k]
+            blocks.append(c)
+        Cg = np.concatenate(blocks, axis=0)
+        # ---- local (per-output) coefficients Cl[j, u, p], identical for every output
+        cl = [np.zeros((nf, nu, npb), complex)]
+        if nf:
+            cl[0][:, :, :n2] = V[:, None, :] * Q[None, :, :]
+        if self.free_rigid:
+            c = np.zeros((nr, nu, npb), complex)
+            c[:, :, rig] = st.R[:nr]
+            cl.append(c)
+        if self.use_res:
+            c = np.zeros((nu, nu, npb), complex)
+            c[np.arange(nu), np.arange(nu), con] = 1.0
+            cl.append(c)
+        for k in range(npm):
+            c = np.zeros((nu, nu, npb), complex)
+            c[np.arange(nu), np.arange(nu), 2 * n2 + 2 + k] = 1.0
+            cl.append(c)
+        Cl = np.concatenate(cl, axis=0)
+
+        ng, nl = self.n_glob, self.n_loc
+        JTJ = np.zeros((self.n_par, self.n_par))
+        g = np.zeros(self.n_par)
+        # global-global
+        Cg_c = np.ascontiguousarray(Cg.reshape(ng, ny * nu, npb).transpose(1, 0, 2))  # (c,a,p)
+        T = np.matmul(Cg_c.conj(), np.ascontiguousarray(M.reshape(ny * nu, npb, npb)))
+        JTJ[:ng, :ng] = np.real(np.einsum("caq,cbq->ab", T, Cg_c, optimize=True))
+        g[:ng] = np.real(np.einsum("caq,cq->a", Cg_c.conj(), N.reshape(ny * nu, npb)))
+        # global-local
+        T4 = T.reshape(ny, nu, ng, npb)
+        GL = np.real(np.einsum("ouaq,juq->aoj", T4, Cl, optimize=True))   # (a, o, j)
+        JTJ[:ng, ng:] = GL.reshape(ng, ny * nl)
+        JTJ[ng:, :ng] = JTJ[:ng, ng:].T
+        # local-local (block diagonal)
+        U = np.einsum("jup,oupq->oujq", Cl.conj(), M, optimize=True)
+        LL = np.real(np.einsum("oujq,iuq->oji", U, Cl, optimize=True))
+        gl = np.real(np.einsum("jup,oup->oj", Cl.conj(), N, optimize=True))
+        for o in range(ny):
+            sl = slice(ng + o * nl, ng + (o + 1) * nl)
+            JTJ[sl, sl] = LL[o]
+        g[ng:] = gl.ravel()
+        return JTJ, g, cost
+
+
+# -------------------------------------------------------------------------- helpers
+def _weights(frf: FrequencyResponse, H: np.ndarray, sel: np.ndarray, weights: str) -> np.ndarray:
+    if weights == "relative":
+        mag = np.abs(H)
+        floor = 1e-6 * np.median(mag, axis=0, keepdims=True) + 1e-300
+        return 1.0 / np.maximum(mag, floor) ** 2
+    if weights == "variance":
+        if frf.variance is None:
+            raise fail("weights", "'relative' or 'none' when frf.variance is not given",
+                       "'variance'")
+        v = np.asarray(frf.variance)[sel]
+        if np.any(v <= 0):
+            raise fail("frf.variance", "positive variances for weights='variance'",
+                       f"{int(np.sum(v <= 0))} non-positive entries")
+        return 1.0 / v
+    return np.ones(H.shape)
+
+
+def _find_poles(freq: np.ndarray, H: np.ndarray, nf: int) -> tuple[np.ndarray, np.ndarray]:
+    """CMIF peaks: ``nf`` most prominent peaks of the largest singular value, half-power zeta."""
+    sv = np.linalg.svd(H, compute_uv=False)[:, 0]
+    db = 20 * np.log10(np.maximum(sv, 1e-300))
+    peaks, props = scipy.signal.find_peaks(db, prominence=6.0)
+    if peaks.size < nf:
+        raise fail("n_flex", f"at most {peaks.size} (clear resonances found in the band: "
+                   f"{peaks.size}, CMIF peaks with prominence >= 6 dB); narrow freq_range, "
+                   "lower n_flex or pass init=", nf)
+    keep = np.sort(peaks[np.argsort(props["prominences"])[::-1][:nf]])
+    fpk, zeta = [], []
+    for k in keep:
+        fk = freq[k]
+        if 0 < k < freq.size - 1:   # parabolic refinement of the peak
+            y0, y1, y2 = db[k - 1:k + 2]
+            den = y0 - 2 * y1 + y2
+            d = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+            fk = fk + np.clip(d, -1, 1) * 0.5 * (freq[k + 1] - freq[k - 1])
+        half = db[k] - 3.0103
+        lo = k
+        while lo > 0 and db[lo] > half:
+            lo -= 1
+        hi = k
+        while hi < freq.size - 1 and db[hi] > half:
+            hi += 1
+        z = 0.01
+        if db[lo] <= half and db[hi] <= half and hi > lo:
+            f1 = np.interp(half, [db[lo], db[lo + 1]], [freq[lo], freq[lo + 1]])
+            f2 = np.interp(half, [db[hi], db[hi - 1]], [freq[hi], freq[hi - 1]])
+            z = float(np.clip((f2 - f1) / (2 * fk), 1e-4, 0.3))
+        fpk.append(fk)
+        zeta.append(z)
+    return 2 * np.pi * np.asarray(fpk), np.asarray(zeta)
+
+
+def _init_from(init: Any, nf: int) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(init, ModalModel):
+        om = np.asarray(init.omega[init.n_rigid:])
+        D = init.damping_matrix[init.n_rigid:, init.n_rigid:]
+        zeta = np.diag(D) / (2 * np.where(om > 0, om, 1.0))
+    elif isinstance(init, Mapping):
+        if "omega" not in init or "zeta" not in init:
+            raise fail("init", "a dict with keys 'omega' (rad/s) and 'zeta'", sorted(init))
+        om = as_array("init['omega']", init["omega"], ndim=1)
+        zeta = as_array("init['zeta']", init["zeta"], shape=(om.size,))
+    else:
+        raise fail("init", "None, a ModalModel or a dict with 'omega' and 'zeta'",
+                   type(init).__name__)
+    om = np.asarray(om, float)
+    om = om[om > 0] if om.size > nf else om
+    if om.size != nf or np.any(om <= 0) or np.any(zeta < 0):
+        raise fail("init", f"{nf} positive flexible frequencies and non-negative zeta",
+                   f"{om.size} frequencies")
+    return om.copy(), np.asarray(zeta, float)[-nf:].copy()
+
+
+def _rigid_shapes(xy: np.ndarray, nr: int, center: np.ndarray) -> np.ndarray:
+    cols = [np.ones(xy.shape[0]), xy[:, 0] - center[0], xy[:, 1] - center[1]]
+    return np.column_stack(cols[:nr])
+
+
+def _lsfd(prob: _Problem, wf: np.ndarray, zeta: np.ndarray, Lr: np.ndarray,
+          free_rigid: bool, pm: np.ndarray) -> _State:
+    """Weighted LSFD with fixed modal poles, then rank-1 residues (start values)."""
+    nf, nr, ny, nu = prob.nf, prob.nr, prob.ny, prob.nu
+    w = prob.w
+    cols = [1.0 / (wf[None, :] ** 2 - w[:, None] ** 2 + 2j * zeta * wf * w[:, None])]
+    if nr:
+        cols.append((-1.0 / w ** 2)[:, None] + 0j)
+    if prob.use_res:
+        cols.append(np.ones((w.size, 1), complex))
+    if prob.n_pm:
+        cols.append(1.0 / (pm[None, :, 0] ** 2 - w[:, None] ** 2
+                           + 1j * w[:, None] * pm[None, :, 1]))
+    B = np.hstack(cols)
+    npb = B.shape[1]
+    W2c = prob.W2.reshape(w.size, -1)
+    BB = B.conj()[:, :, None] * B[:, None, :]
+    M = np.real(np.tensordot(W2c, BB, axes=(0, 0)))              # (c, p, q)
+    N = np.real(B.conj().T @ (W2c * prob.H.reshape(w.size, -1))).T
+    scale = np.sqrt(np.maximum(np.einsum("cpp->cp", M), 1e-300))
+    Ms = M / scale[:, :, None] / scale[:, None, :] + 1e-12 * np.eye(npb)
+    X = np.linalg.solve(Ms, (N / scale)[..., None])[..., 0] / scale   # (c, p)
+    X = X.reshape(ny, nu, npb)
+    Lf = np.zeros((ny, nf))
+    Rf = np.zeros((nf, nu))
+    for i in range(nf):
+        U, S, Vt = np.linalg.svd(X[:, :, i], full_matrices=False)
+        Lf[:, i] = U[:, 0] * np.sqrt(S[0])
+        Rf[i] = Vt[0] * np.sqrt(S[0])
+    Rr = np.zeros((nr, nu))
+    if nr:
+        Arig = X[:, :, nf]
+        if free_rigid:
+            U, S, Vt = np.linalg.svd(Arig, full_matrices=False)
+            Lr = U[:, :nr] * np.sqrt(S[:nr])
+            Rr = np.sqrt(S[:nr])[:, None] * Vt[:nr]
+        else:
+            Rr = np.linalg.lstsq(Lr, Arig, rcond=None)[0]
+    j = nf + (1 if nr else 0)
+    Dres = np.zeros((ny, nu))
+    if prob.use_res:
+        Dres = X[:, :, j].copy()
+        j += 1
+    Au = X[:, :, j:j + prob.n_pm].transpose(2, 0, 1).copy()
+    return _State(wf.copy(), np.diag(2 * zeta * wf), np.vstack([Rr, Rf]), Lf, Lr, Dres,
+                  pm.copy(), Au)
+
+
+def _balance(st: _State) -> None:
+    """Per-mode scaling with rms(L column) == rms(R row) (in place)."""
+    for i in range(st.wf.size):
+        lr = np.sqrt(np.mean(st.Lf[:, i] ** 2))
+        rr = np.sqrt(np.mean(st.R[-st.wf.size + i] ** 2))
+        if lr > 0 and rr > 0:
+            c = np.sqrt(rr / lr)
+            st.Lf[:, i] *= c
+            st.R[-st.wf.size + i] /= c
+
+
+def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
+                         ftol: float = 1e-10) -> tuple[_State, int, bool, float]:
+    """Bounded Levenberg-Marquardt with Marquardt (diagonal) scaling."""
+    x = prob.pack(st)
+    JTJ, g, cost = prob.normal_equations(st)
+    lam_lm, nu_lm = 1e-3, 2.0
+    converged = False
+    it = 0
+    small = 0
+    while it < max_iter:
+        it += 1
+        d = np.sqrt(np.maximum(np.diag(JTJ), 1e-30 * max(np.diag(JTJ).max(), 1e-300)))
+        A = JTJ / d[:, None] / d[None, :]
+        gs = g / d
+        accepted = False
+        for _ in range(30):
+            try:
+                step = np.linalg.solve(A + lam_lm * np.eye(A.shape[0]), gs)
+            except np.linalg.LinAlgError:
+                lam_lm *= nu_lm
+                nu_lm *= 2
+                continue
+            dx = step / d
+            trial = prob.unpack(x + dx, st)
+            ok = np.all(trial.wf > 0) and np.all(np.isfinite(dx))
+            if ok and prob.n_pm:
+                ok = bool(np.all(trial.pm[:, 0] > prob.w[-1]) and np.all(trial.pm[:, 1] >= 0))
+            if ok and prob.viscous:
+                ok = np.linalg.eigvalsh(trial.Dm).min() >= 0
+            elif ok:
+                ok = np.all(np.diag(trial.Dm) >= 0)
+            c_new = prob.cost(trial) if ok else np.inf
+            pred = float(2 * step @ gs - step @ (A @ step))
+            rho = (cost - c_new) / pred if pred > 0 else -1.0
+            if ok and c_new < cost:
+                accepted = True
+                lam_lm *= max(1 / 3, 1 - (2 * rho - 1) ** 3) if rho > 0 else 1.0
+                nu_lm = 2.0
+                break
+            lam_lm *= nu_lm
+            nu_lm *= 2
+        if not accepted:
+            converged = True  # no decrease possible: at a (local) minimum
+            break
+        rel = (cost - c_new) / max(cost, 1e-300)
+        x = x + dx
+        st = trial
+        JTJ, g, cost = prob.normal_equations(st)
+        small = small + 1 if rel < ftol else 0
+        if small >= 2 or rel < 1e-14:
+            converged = True
+            break
+    return st, it, converged, cost
+
+
+# ------------------------------------------------------------------------------ main
+def fit_modal(
+    frf: FrequencyResponse,
+    *,
+    n_flex: int,
+    n_rigid: int = 3,
+    damping: str = "modal",
+    rigid_shapes: str = "affine",
+    weights: str = "relative",
+    freq_range: tuple[float, float] | None = None,
+    init: ModalModel | Mapping[str, Any] | None = None,
+    center: Any = None,
+    residual: str = "pseudo-mode",
+    n_upper: int = 2,
+    max_iter: int = 60,
+) -> ModalFit:
+    """Fit the modal model of paper eqs. (2), (4) to a measured MIMO FRF.
+
+    Estimates ``Omega^2``, ``D_m``, ``R`` and ``L_hat`` of
+    ``H(omega_k) = L_hat (Omega^2 - omega_k^2 I + j omega_k D_m)^{-1} R`` (plus an
+    optional upper residual) by structured weighted least squares: start values
+    from CMIF peaks and an LSFD fit, then Levenberg-Marquardt on all parameters
+    with the output-local ones (``L_hat`` rows, residual rows) eliminated as in
+    variable projection (Golub & Pereyra 1973). See the module docstring for the
+    algorithm and the normalisation of the modes.
+
+    Parameters
+    ----------
+    frf : FrequencyResponse
+        Measured FRF ``(n_freq, n_out, n_in)``.
+    n_flex : int
+        Number of flexible modes to fit (>= 0); the band must show at least that
+        many resonances (unless ``init`` is given).
+    n_rigid : int
+        Number of rigid-body modes (``omega = 0``, response ``-1/omega^2``). With
+        ``rigid_shapes="affine"``: 3 (heave, tilt about y, tilt about x) or 1
+        (heave only).
+    damping : {"modal", "viscous"}
+        ``"modal"``: ``D_m = diag(2 zeta_i omega_i)``. ``"viscous"``: full symmetric
+        ``D_m`` on the flexible block (rigid rows/columns zero), started from the
+        modal fit.
+    rigid_shapes : {"affine", "free"}
+        ``"affine"``: rigid shapes fixed to ``1, x - x_c, y - y_c`` on
+        ``frf.output_xy`` (only their ``R`` rows are estimated). ``"free"``: rigid
+        shapes estimated too (normalised by an SVD of the rigid residue).
+    weights : {"relative", "variance", "none"}
+        Per-entry weights: ``1/|H|``, ``1/sqrt(variance)`` or none.
+    freq_range : (float, float), optional
+        Band in Hz to fit (default: all lines).
+    init : ModalModel or dict, optional
+        Start values of the flexible poles, a ModalModel or
+        ``{"omega": rad/s, "zeta": ...}`` with ``n_flex`` entries.
+    center : array_like (2,), optional
+        Reference point of the affine rigid shapes (default: centre of the bounding
+        box of ``frf.output_xy``).
+    residual : {"constant", "none"}
+        Upper residual: a real constant per channel fitted alongside (absorbs modes
+        above the band; not part of the returned model, see
+        :attr:`ModalFit.residual`).
+    max_iter : int
+        Cap on Levenberg-Marquardt iterations per stage.
+
+    Returns
+    -------
+    ModalFit
+
+    Raises
+    ------
+    InputError
+        On bad arguments or data (named in the message), e.g. non-finite ``H``,
+        ``freq_range`` outside the data, fewer resonances than ``n_flex``,
+        missing ``output_xy`` for affine rigid shapes.
+
+    Warns
+    -----
+    RuntimeWarning
+        If the iteration did not converge (with a hint on what to try).
+    """
+    if not isinstance(frf, FrequencyResponse):
+        raise fail("frf", "a FrequencyResponse", type(frf).__name__)
+    freq_all = as_array("frf.freq", frf.freq, ndim=1)
+    H_all = as_array("frf.H", frf.H, ndim=3, complex_ok=True)
+    if H_all.shape[0] != freq_all.size:
+        raise fail("frf.H", f"{freq_all.size} frequency slices", H_all.shape[0])
+    if not isinstance(n_flex, (int, np.integer)) or isinstance(n_flex, bool) or n_flex < 0:
+        raise fail("n_flex", "a non-negative integer", repr(n_flex))
+    if not isinstance(n_rigid, (int, np.integer)) or isinstance(n_rigid, bool) or n_rigid < 0:
+        raise fail("n_rigid", "a non-negative integer", repr(n_rigid))
+    nf, nr = int(n_flex), int(n_rigid)
+    for name, val, allowed in (("damping", damping, _DAMPING), ("weights", weights, _WEIGHTS),
+                               ("rigid_shapes", rigid_shapes, _RIGID),
+                               ("residual", residual, _RESIDUAL)):
+        if not isinstance(val, str) or val not in allowed:
+            raise fail(name, "one of " + ", ".join(repr(a) for a in allowed), repr(val))
+    if not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise fail("max_iter", "a positive integer", repr(max_iter))
+    n_pm = 0
+    if residual == "pseudo-mode":
+        if not isinstance(n_upper, (int, np.integer)) or isinstance(n_upper, bool) \
+                or n_upper < 1:
+            raise fail("n_upper", "a positive integer", repr(n_upper))
+        n_pm = int(n_upper)
+    if nf + nr == 0:
+        raise fail("n_flex", "at least one mode (n_flex + n_rigid >= 1)", 0)
+    affine = rigid_shapes == "affine"
+    ctr = None
+    if affine and nr:
+        if nr not in (1, 3):
+            raise fail("n_rigid", "3 (heave and two tilts) or 1 (heave) for affine rigid shapes",
+                       nr)
+        if frf.output_xy is None:
+            raise fail("frf.output_xy", "sensor coordinates for rigid_shapes='affine'", "None")
+        xy = as_array("frf.output_xy", frf.output_xy, shape=(H_all.shape[1], 2))
+        ctr = (0.5 * (xy.min(0) + xy.max(0)) if center is None
+               else as_array("center", center, shape=(2,)))
+    # band
+    if freq_range is None:
+        sel = np.arange(freq_all.size)
+    else:
+        fr = as_array("freq_range", freq_range, shape=(2,))
+        if not fr[0] < fr[1] or fr[1] < freq_all[0] or fr[0] > freq_all[-1]:
+            raise fail("freq_range", f"(low, high) with low < high overlapping the data "
+                       f"[{freq_all[0]:.6g}, {freq_all[-1]:.6g}] Hz", fr.tolist())
+        if fr[0] < freq_all[0] * (1 - 1e-12) or fr[1] > freq_all[-1] * (1 + 1e-12):
+            raise fail("freq_range", f"a band inside the data [{freq_all[0]:.6g}, "
+                       f"{freq_all[-1]:.6g}] Hz", fr.tolist())
+        sel = np.flatnonzero((freq_all >= fr[0]) & (freq_all <= fr[1]))
+    ny, nu = H_all.shape[1], H_all.shape[2]
+    n_unknown_per_out = nf + (nr if not affine else 0) + (nu if residual == "constant" else 0)
+    if sel.size * nu < n_unknown_per_out + 2 * nf or sel.size < 2 * nf + 2:
+        raise fail("freq_range", f"enough lines for {nf} flexible modes", f"{sel.size} lines")
+    freq = freq_all[sel]
+    H = H_all[sel]
+    if not np.all(np.abs(H) > 0) and weights == "relative":
+        raise fail("frf.H", "nonzero entries for weights='relative'",
+                   f"{int(np.sum(np.abs(H) == 0))} zero entries")
+    W2 = _weights(frf, H, sel, weights)
+
+    prob = _Problem(freq, H, W2, nr, nf, viscous=False, free_rigid=not affine and nr > 0,
+                    use_res=residual != "none", n_pm=n_pm)
+    Lr0 = _rigid_shapes(as_array("frf.output_xy", frf.output_xy), nr, ctr) if affine and nr \
+        else np.zeros((ny, nr))
+    # ---- start values
+    if nf == 0:
+        wf0, z0 = np.zeros(0), np.zeros(0)
+    elif init is None:
+        wf0, z0 = _find_poles(freq, H, nf)
+    else:
+        wf0, z0 = _init_from(init, nf)
+    w_top = prob.w[-1]
+    wu0 = w_top * (1.05 + 0.1 * np.arange(n_pm))
+    pm0 = np.column_stack([wu0, 2 * 0.01 * wu0]).reshape(n_pm, 2)
+    st = _lsfd(prob, wf0, z0, Lr0, free_rigid=prob.free_rigid, pm=pm0)
+    st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter)
+    if damping == "viscous" and nf:
+        _balance(st)
+        prob = _Problem(freq, H, W2, nr, nf, viscous=True, free_rigid=prob.free_rigid,
+                        use_res=prob.use_res, n_pm=n_pm)
+        st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter)
+    if not conv:
+        warnings.warn(f"fit_modal: Levenberg-Marquardt did not converge in {max_iter} "
+                      "iterations; try a larger max_iter, a narrower freq_range around the "
+                      "resonances, or start values via init=", RuntimeWarning, stacklevel=2)
+    return _finish(prob, st, frf, iters, conv, cost, ctr, weights, sel, affine)
+
+
+def _normalise(prob: _Problem, st: _State, affine: bool) -> _State:
+    st = st.copy()
+    nf, nr = prob.nf, prob.nr
+    order = np.argsort(st.wf)
+    st.wf = st.wf[order]
+    st.Dm = st.Dm[np.ix_(order, order)]
+    st.Lf = st.Lf[:, order]
+    st.R = np.vstack([st.R[:nr], st.R[nr:][order]])
+    if prob.viscous and nf:
+        peaks = np.abs(st.Lf).max(0)
+        ratio = np.sqrt(np.mean(st.Lf ** 2, 0)) / np.sqrt(np.mean(st.R[nr:] ** 2, 1))
+        c = np.exp(-0.5 * np.mean(np.log(ratio)))
+        scale = np.full(nf, 1.0 / c)  # L <- L * c, R <- R / c
+        del peaks
+    else:
+        scale = np.abs(st.Lf).max(0) if nf else np.zeros(0)
+    for i in range(nf):
+        k = np.argmax(np.abs(st.Lf[:, i]))
+        sgn = 1.0 if st.Lf[k, i] >= 0 else -1.0
+        s = sgn * scale[i]
+        st.Lf[:, i] /= s
+        st.R[nr + i] *= s
+        if prob.viscous:
+            st.Dm[i, :] *= sgn
+            st.Dm[:, i] *= sgn
+    if nr and not affine:
+        A = st.Lr @ st.R[:nr]
+        U, S, Vt = np.linalg.svd(A, full_matrices=False)
+        Lr, Rr = U[:, :nr].copy(), S[:nr, None] * Vt[:nr]
+        for i in range(nr):
+            k = np.argmax(np.abs(Lr[:, i]))
+            if Lr[k, i] < 0:
+                Lr[:, i] *= -1
+                Rr[i] *= -1
+        st.Lr, st.R = Lr, np.vstack([Rr, st.R[nr:]])
+    return st
+
+
+def _finish(prob: _Problem, st: _State, frf: FrequencyResponse, iters: int, conv: bool,
+            cost: float, ctr, weights: str, sel: np.ndarray, affine: bool) -> ModalFit:
+    st = _normalise(prob, st, affine)
+    nf, nr = prob.nf, prob.nr
+    vals = [st.wf, st.Dm, st.R, st.Lf, st.Lr, st.Dres]
+    if not all(np.all(np.isfinite(v)) for v in vals):
+        raise RuntimeError("fit_modal: the fit produced non-finite parameters; try init=, "
+                           "a narrower freq_range or weights='variance'")
+    omega = np.concatenate([np.zeros(nr), st.wf])
+    L = np.hstack([st.Lr, st.Lf])
+    kw: dict[str, Any] = dict(n_rigid=nr, sensor_xy=frf.output_xy, actuator_xy=frf.input_xy)
+    if prob.viscous:
+        D = np.zeros((nr + nf, nr + nf))
+        D[nr:, nr:] = st.Dm
+        model = ModalModel(omega, st.R, L, D_m=D, **kw)
+        zeta_f = np.diag(st.Dm) / (2 * st.wf)
+    else:
+        zeta_f = np.diag(st.Dm) / (2 * st.wf) if nf else np.zeros(0)
+        model = ModalModel(omega, st.R, L, zeta=np.concatenate([np.zeros(nr), zeta_f]), **kw)
+    Hfit = prob.predict(st)
+    r = prob.H - Hfit
+    W2 = prob.W2
+    err2 = W2 * np.abs(r) ** 2
+    ref2 = W2 * np.abs(prob.H) ** 2
+    error = float(np.sqrt(err2.sum() / ref2.sum()))
+    ch_err = np.sqrt(err2.sum(0) / ref2.sum(0))
+    noise_ratio = None
+    if frf.variance is not None:
+        v = np.asarray(frf.variance)[sel]
+        pos = v > 0
+        if np.any(pos):
+            noise_ratio = float(np.sqrt(np.mean(np.abs(r[pos]) ** 2 / v[pos])))
+    # per-mode table: remove one mode's term
+    rows = []
+    terms = []
+    for i in range(nr + nf):
+        s2 = st.copy()
+        if i < nr:
+            s2.R[i] = 0.0
+        else:
+            s2.R[i] = 0.0
+            s2.Lf[:, i - nr] = 0.0
+        Hi = Hfit - prob.predict(s2)
+        terms.append(Hi)
+    en = np.array([float(np.sum(W2 * np.abs(t) ** 2)) for t in terms])
+    en_share = en / en.sum() if en.sum() > 0 else en
+    for i, t in enumerate(terms):
+        e_wo = float(np.sqrt(np.sum(W2 * np.abs(r + t) ** 2) / ref2.sum()))
+        rig = i < nr
+        rows.append(ModeFit(mode=i, kind="rigid" if rig else "flexible",
+                            freq_hz=0.0 if rig else float(st.wf[i - nr] / (2 * np.pi)),
+                            zeta=0.0 if rig else float(zeta_f[i - nr]),
+                            error_without=e_wo, contribution=e_wo - error,
+                            energy=float(en_share[i])))
+    res = readonly(st.Dres.copy()) if prob.use_res else None
+    upm = np.column_stack([st.pm[:, 0] / (2 * np.pi), st.pm[:, 1] / (2 * st.pm[:, 0])]) \
+        if prob.n_pm else np.zeros((0, 2))
+    return ModalFit(model=model, modes=tuple(rows), error=error,
+                    channel_error=readonly(ch_err), noise_ratio=noise_ratio,
+                    iterations=int(iters), converged=bool(conv), residual=res,
+                    freq=readonly(prob.freq.copy()), weights=weights,
+                    center=None if ctr is None else readonly(np.asarray(ctr, float).copy()),
+                    cost=float(cost), upper_modes=readonly(upm),
+                    upper_residues=readonly(st.Au[:prob.n_pm].copy()))
+
