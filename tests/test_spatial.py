@@ -29,8 +29,24 @@ def plate(ws) -> Rectangle:
     return Rectangle(0.0, 0.0, ws.lx, ws.ly)
 
 
+class _Memo:
+    """The truth's 3 + 6 shapes, memoised per point set (the Ritz evaluation dominates)."""
+
+    def __init__(self, ws):
+        self.ws, self.cache = ws, {}
+
+    def __call__(self, xy):
+        key = (xy.shape, hash(np.ascontiguousarray(xy).tobytes()))
+        if key not in self.cache:
+            self.cache[key] = self.ws.truth_shapes(xy, 9)
+        return self.cache[key].copy()
+
+
+_MEMO: dict[int, _Memo] = {}
+
+
 def truth9(ws):
-    return lambda xy: ws.truth_shapes(xy, 9)
+    return _MEMO.setdefault(id(ws), _Memo(ws))
 
 
 def rigid_shapes(ws):
