@@ -1,0 +1,145 @@
+"""
+A design study: preview length and weights
+==========================================
+
+The global feedforward has three design knobs (paper Sec. 4.2 and 5.2):
+
+* the preview :math:`\\tau` in samples (the paper needs :math:`\\tau \\ge 2`
+  because of the relative degree of the model, and uses 5);
+* the error weight :math:`W_e = \\mathrm{diag}(\\alpha, \\alpha, \\alpha,
+  \\alpha, 1, \\ldots)` that emphasises the first modal error entries (the paper:
+  :math:`\\alpha = 20`);
+* the cut-off of the reference weight :math:`W_{r_0}` (the paper: a 2nd-order
+  low-pass :math:`f_1` at 1 kHz; here with the low-frequency boost of
+  :func:`~spatial_hinf.plant.reference_weight`).
+
+:func:`~spatial_hinf.sweep.sweep` evaluates a design function over a grid of
+these settings -- in-process, on a thread or process pool, or on a
+``dask.distributed`` cluster -- and returns a table. A design that fails is
+recorded with its error instead of stopping the study.
+
+Note that :math:`\\gamma` is measured in each design's *own* weights, so
+gammas of different weightings are not comparable; the peak error at the
+point of interest, :math:`e_z`, simulated on the truth, is the common yardstick.
+"""
+
+# %%
+# Shared set-up
+# -------------
+# Design model, completed shapes and truth as in tutorial 4; the simulation is
+# the same open-loop feedforward run.
+import itertools
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from spatial_hinf.feedforward import design_global_feedforward
+from spatial_hinf.plant import reference_weight
+from spatial_hinf.shapes import complete_shapes
+from spatial_hinf.spatial import Rectangle
+from spatial_hinf.sweep import sweep
+from spatial_hinf.wafer_stage import WaferStage
+
+FAST = os.environ.get("SPATIAL_HINF_FAST", "") not in ("", "0")
+TS = 1e-4
+GRID = ({"tau": [2, 5], "alpha": [20.0], "fc": [1000.0]} if FAST else
+        {"tau": [2, 3, 5, 8], "alpha": [1.0, 20.0, 100.0], "fc": [500.0, 1000.0, 2000.0]})
+
+ws = WaferStage()
+model = ws.truth_model(actuator_xy=ws.local_actuator_xy, n_modes=9)
+shapes = complete_shapes(model, domain=Rectangle(0.0, 0.0, ws.lx, ws.ly))
+truth = ws.truth_model(sensor_xy=ws.local_sensor_xy, actuator_xy=ws.local_actuator_xy,
+                       n_modes=15 if FAST else 27)
+G = truth.discretize(TS, outputs="modal")
+Ad, Bd = np.asarray(G.A), np.asarray(G.B)
+
+t = np.arange(int(round((0.03 if FAST else 0.05) / TS))) * TS
+s = np.clip(t / 0.015, 0.0, 1.0)
+r_z = 1e-3 * (35 * s ** 4 - 84 * s ** 5 + 70 * s ** 6 - 20 * s ** 7)
+xc, yc = ws.wafer_center
+rho_t = np.column_stack([xc + 0.9 * ws.wafer_radius * np.sin(2 * np.pi * t / 0.02),
+                         np.full_like(t, yc)])
+L_poi = ws.truth_shapes(rho_t, truth.n_modes)
+
+
+def peak_error(design) -> float:
+    """Peak |e_z(rho(t), t)| in metres on the truth under the design's forces."""
+    u = design.apply(r_z)
+    x = np.zeros(Ad.shape[0])
+    z = np.empty(t.size)
+    for k in range(t.size):
+        z[k] = L_poi[k] @ x[:truth.n_modes]
+        x = Ad @ x + Bd @ u[k]
+    return float(np.abs(r_z - z).max())
+
+
+# %%
+# The design function
+# -------------------
+# One grid point = one certified global design plus one simulation. It returns
+# a dict, whose items become the columns of the table.
+def design_point(tau: int, alpha: float, fc: float) -> dict:
+    W_e = np.diag([alpha] * 4 + [1.0] * (model.n_modes - 4))
+    W_r0 = reference_weight(fc, 300.0, 3.0, 2)
+    d = design_global_feedforward(model, shapes, ws.wafer, tau=tau, Ts=TS, W_e=W_e,
+                                  W_r0=W_r0)
+    return {"gamma": d.gamma, "dc_error": d.dc_error, "peak_ez_nm": 1e9 * peak_error(d),
+            "certified": d.certificate.ok}
+
+
+# %%
+# Run the study
+# -------------
+# With ``executor=None`` the points run one after the other in this process.
+# Here the full study uses two threads; on a cluster pass
+# ``dask.distributed.Client(...)`` (or its ``get_executor()``) instead. One
+# deliberately invalid point (``tau = -1``) shows how failures are reported.
+# (Passing the dict ``GRID`` itself means the same Cartesian product.)
+points = [dict(zip(GRID, combo, strict=True)) for combo in itertools.product(*GRID.values())]
+points.append({"tau": -1, "alpha": 20.0, "fc": 1000.0})
+if FAST:
+    result = sweep(design_point, points)
+else:
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        result = sweep(design_point, points, executor=pool)
+print(f"{len(result)} designs in {result.wall_time:.1f} s ({result.executor}), "
+      f"{len(result.failures)} failed")
+for f in result.failures:
+    print(f"  tau={f['tau']}: {f['error']}")
+
+# %%
+# The table (a :class:`pandas.DataFrame` via ``to_dataframe()``):
+df = result.to_dataframe()
+ok = df[df["ok"]]
+print(ok[["tau", "alpha", "fc", "gamma", "dc_error", "peak_ez_nm", "wall_time"]]
+      .to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+
+# %%
+# Trade-offs
+# ----------
+# Left: more preview always helps, with diminishing returns once the preview
+# covers the relative degree and the sampling-zero delay. Right: the peak error
+# against gamma for every design -- within one weighting (one colour), a lower
+# gamma means a lower error; across weightings the error, not gamma, decides.
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+for (alpha, fc), grp in ok.groupby(["alpha", "fc"]):
+    grp = grp.sort_values("tau")
+    ax1.plot(grp["tau"], grp["peak_ez_nm"], "o-", label=f"alpha={alpha:g}, fc={fc:g} Hz")
+    ax2.plot(grp["gamma"], grp["peak_ez_nm"], "o", label=f"alpha={alpha:g}, fc={fc:g} Hz")
+ax1.set_xlabel(r"preview $\tau$ [samples]")
+ax1.set_ylabel(r"peak $|e_z|$ [nm]")
+ax1.set_yscale("log")
+ax2.set_xlabel(r"certified $\gamma$ (own weights)")
+ax2.set_ylabel(r"peak $|e_z|$ [nm]")
+ax2.set_xscale("log")
+ax2.set_yscale("log")
+for ax in (ax1, ax2):
+    ax.grid(True, which="both", alpha=0.3)
+ax1.legend(fontsize=7)
+fig.tight_layout()
+
+best = ok.loc[ok["peak_ez_nm"].idxmin()]
+print(f"best design: tau={best['tau']}, alpha={best['alpha']:g}, fc={best['fc']:g} Hz "
+      f"-> peak e_z {best['peak_ez_nm']:.2f} nm (gamma {best['gamma']:.3g})")
