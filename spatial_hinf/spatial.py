@@ -644,13 +644,14 @@ def spatial_factor(Upsilon: Any, *, rtol: float = 1e-10) -> np.ndarray:
     U = as_array("Upsilon", Upsilon, ndim=2)
     if U.shape[0] != U.shape[1] or U.shape[0] == 0:
         raise fail("Upsilon", "a non-empty square matrix", f"shape {U.shape}")
-    scale = max(1.0, float(np.abs(U).max()))
-    if not np.allclose(U, U.T, rtol=1e-8, atol=1e-12 * scale):
+    scale = float(np.abs(U).max())
+    if not np.allclose(U, U.T, rtol=1e-8, atol=1e-10 * scale):
         raise fail("Upsilon", "a symmetric matrix", "an asymmetric matrix")
     rtol = check_positive("rtol", rtol)
     U = 0.5 * (U + U.T)
     d = np.diag(U).copy()
-    zero = np.flatnonzero(d <= rtol * max(float(d.max()), 0.0) if d.max() > 0 else d <= 0)
+    # a mode that vanishes on D has a zero diagonal entry up to rounding
+    zero = np.flatnonzero(d <= 1e-24 * max(float(d.max()), 0.0))
     if zero.size:
         raise RankDeficientError(
             f"Upsilon: expected a positive-definite Gram matrix, found mode(s) "
@@ -664,7 +665,7 @@ def spatial_factor(Upsilon: Any, *, rtol: float = 1e-10) -> np.ndarray:
         parts = []
         for k in small[:3]:
             v = V[:, k]
-            idx = np.flatnonzero(np.abs(v) >= 0.1 * np.abs(v).max())
+            idx = np.flatnonzero(np.abs(v) >= 1e-3 * np.abs(v).max())
             parts.append(f"modes {idx.tolist()} (eigenvalue {ev[k]:.3g})")
         raise RankDeficientError(
             "Upsilon: expected a positive-definite Gram matrix, found rank deficiency: "

@@ -244,6 +244,13 @@ def test_factor_rank_deficient_names_modes(ws):
         spatial_factor(U)
     assert isinstance(info.value, InputError)
 
+    def near_dependent(xy):  # dependent up to 1e-7 of a smooth extra shape
+        L = ws.truth_shapes(xy, 6)
+        return np.column_stack([L[:, :5], L[:, 0] + L[:, 2] + 1e-7 * L[:, 5]])
+
+    with pytest.raises(RankDeficientError, match=r"modes \[0, 2, 5\]"):
+        spatial_factor(spatial_gram(near_dependent, ws.wafer))
+
     def zero_mode(xy):
         L = ws.truth_shapes(xy, 3)
         return np.column_stack([L, np.zeros(xy.shape[0])])
