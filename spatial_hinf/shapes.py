@@ -79,7 +79,9 @@ def beam_roots(n: int) -> tuple[float, ...]:
     """First ``n`` positive roots ``beta_m`` of ``cos(beta) cosh(beta) = 1``.
 
     These are the free-free Euler-Bernoulli wavenumbers on a unit-length beam:
-    4.7300, 7.8532, 10.9956, 14.1372, ... (``beta_m -> (m + 1/2) pi``).
+    4.7300, 7.8532, 10.9956, 14.1372, ... (``beta_m -> (m + 1/2) pi``), see
+    Blevins (1979), Formulas for Natural Frequency and Mode Shape, Table 8-1.
+    They define the beam-product regression of step I2 (paper Sec. 3.2).
 
     Parameters
     ----------
@@ -100,7 +102,10 @@ def beam_roots(n: int) -> tuple[float, ...]:
 
 
 def beam_function(m: int, xi: np.ndarray) -> np.ndarray:
-    """Free-free Euler-Bernoulli beam function ``X_m`` on ``[0, 1]``.
+    """Free-free Euler-Bernoulli beam function ``X_m`` on ``[0, 1]`` (paper Sec. 3.2).
+
+    The basis of the "2-D Euler-Bernoulli" regression of paper Sec. 5.1 is made
+    of products ``X_m(x) Y_n(y)``; the functions follow Blevins (1979), Table 8-1.
 
     ``X_0 = 1``, ``X_1 = sqrt(3) (2 xi - 1)`` (rigid translation and rotation),
     and for ``m >= 2``, with ``beta = beam_roots(m - 1)[-1]``,
@@ -173,7 +178,11 @@ def _tps_kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------ records
 @dataclass(frozen=True)
 class ShapeFit:
-    """Report row of :func:`complete_shapes` for one mode.
+    """Report row of :func:`complete_shapes` for one mode (step I2, paper Sec. 3.2).
+
+    The GCV score and effective degrees of freedom follow Wahba & Wendelberger
+    (1980); the leave-one-out errors use the hat-matrix identity
+    ``r_i / (1 - A_ii)`` (Rippa 1999 for interpolants).
 
     Attributes
     ----------
@@ -260,6 +269,12 @@ class ModeShapes:
         One row per mode.
     tol : float
         Distance (m) by which evaluation points may lie outside ``domain``.
+
+    Raises
+    ------
+    InputError
+        If an array has the wrong shape or non-finite entries, or ``n_rigid``
+        is out of range.
     """
 
     domain: _Domain

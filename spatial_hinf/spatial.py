@@ -169,6 +169,10 @@ class _Domain:
 class Rectangle(_Domain):
     """Axis-aligned rectangle ``x0 <= x <= x1``, ``y0 <= y <= y1`` (metres).
 
+    A domain ``D`` of the spatial norm (paper Sec. 4.1, eq. 6), e.g. the whole
+    stage plate of paper Fig. 2. Constructed from four numbers, lower-left
+    corner first: ``Rectangle(x0, y0, x1, y1)``.
+
     Parameters
     ----------
     x0, y0 : float
@@ -377,6 +381,9 @@ def _ear_clip(v: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True, eq=False)
 class Polygon(_Domain):
     """Simple (non-self-intersecting) polygon, e.g. a region of the stage.
+
+    A domain ``D`` of the spatial norm (paper Sec. 4.1, eq. 6) for any
+    polygonal region of interest on the stage surface.
 
     Parameters
     ----------
