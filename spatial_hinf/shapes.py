@@ -530,6 +530,31 @@ def complete_shapes(model: Any, *, method: str = "best", smoothing: str | float 
         outside ``domain``, sensors coincide or are collinear, ``method`` or
         ``smoothing`` is invalid, or ``n_basis`` needs more sensors than there are
         (``n_basis > n_s - 1``) or is not resolved by them.
+
+    Notes
+    -----
+    Leave-one-out residuals are exact for both regressions at their chosen
+    hyper-parameter (``(f_i - f_hat_i) / (1 - A_ii)``, which for the TPS equals
+    ``c_i / (Q2 (Q2^T K Q2 + n lambda I)^-1 Q2^T)_ii`` and stays valid at
+    ``lambda = 0``). They are not nested: the beam size minimises the very LOO
+    error that ``"best"`` compares, which favours the beam slightly.
+
+    The beam search keeps at least ``n_s / 6`` residual degrees of freedom: a
+    basis of nearly ``n_s`` products interpolates the data, and on a symmetric
+    sensor layout it can reproduce a mode exactly at the sensors while
+    oscillating in between, which no cross-validation on those sensors can
+    detect. ``n_basis`` overrides the search (up to ``n_s - 1``).
+
+    Examples
+    --------
+    >>> from spatial_hinf.wafer_stage import WaferStage
+    >>> from spatial_hinf.spatial import Rectangle
+    >>> ws = WaferStage()
+    >>> shapes = complete_shapes(ws.model(6), domain=Rectangle(0, 0, ws.lx, ws.ly))
+    >>> shapes(ws.wafer.quadrature("gauss", 8)[0]).shape
+    (64, 9)
+    >>> shapes.methods[:4]
+    ('affine', 'affine', 'affine', 'beam')
     """
     if method not in _METHODS:
         raise fail("method", "one of " + ", ".join(repr(m) for m in _METHODS), repr(method))

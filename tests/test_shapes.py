@@ -182,7 +182,7 @@ def test_gcv_lambda_grows_with_noise_sweep():
     assert np.all(np.diff(edfs) < 0), edfs
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=15, deadline=None, database=None)
 @given(seed=st.integers(0, 2 ** 31 - 1))
 def test_gcv_lambda_grows_with_noise_property(seed):
     rng = np.random.default_rng(seed)
