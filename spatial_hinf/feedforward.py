@@ -1,0 +1,634 @@
+"""Global and local preview H-infinity feedforward (paper Sec. 4-5, eqs. 5-9).
+
+The design minimises ``||W_e C_perf (E_ref z^-tau - N Q) W_r0||_inf`` over stable
+``Q`` and returns ``K = M Q`` (DESIGN.md section 7), where ``G_eta = N M^{-1}``:
+
+* global (paper Sec. 4): ``C_perf = Lt`` with ``Lt^T Lt = Upsilon`` (Lemma 1,
+  eq. 6), ``E_ref = Lt E_0`` -- the weighted spatial induced norm of eq. (7);
+* local (paper Sec. 5.2): ``C_perf = L(rho_bar)`` at the 4 local sensors,
+  ``E_ref = I_4``, ``W_r = f_1 I_4``, ``W_e = I_4``.
+
+Three solvers give the same optimum: ``"lmi"`` and ``"riccati"`` through the
+generic output-feedback engine :func:`spatial_hinf.hinfsyn`, and ``"fast"``,
+which exploits that the measurement is the reference itself (``y = w``, a
+disturbance-feedforward problem): the optimum equals the full-information one,
+found with one algebraic Riccati equation per gamma level.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from ._validate import as_array, as_points, check_positive, fail
+from .errors import CertificateError, SolverError
+from .modal import ModalModel
+from .plant import (
+    GeneralizedPlant,
+    _discrete_weight,
+    _rigid_feedback,
+    coprime_factors,
+    design_model,
+    lowpass2,
+    reference_weight,
+    tracking_plant,
+)
+from .synthesis import hinf_norm, hinfsyn
+from .synthesis._common import make_ss, ss_data
+from .synthesis.result import Certificate
+
+__all__ = [
+    "FeedforwardDesign",
+    "default_reference_weight",
+    "design_global_feedforward",
+    "design_local_feedforward",
+    "load_design",
+]
+
+#: Paper Sec. 5.2: ``W_e = diag(20, 20, 20, 20, 1, ...)``.
+PAPER_WE_HEAD = 20.0
+
+
+def default_reference_weight() -> control.StateSpace:
+    """The library's default ``W_r0``: 1 kHz low-pass times ``((s + 2pi 300)/(s + 2pi 3))^2``.
+
+    DC gain 1e4. DESIGN.md section 7, trap 4: the literal paper weight ``f_1``
+    (:func:`spatial_hinf.plant.lowpass2`) leaves low frequencies unconstrained
+    and accepts a percent-level static error; this boost forces accurate
+    low-frequency tracking (paper Sec. 4.2: shape ``f_i`` like the reference
+    spectrum).
+
+    Returns
+    -------
+    control.StateSpace
+    """
+    return reference_weight(1000.0, 300.0, 3.0, 2)
+
+
+def _dlsim(sys: control.StateSpace, u: np.ndarray) -> np.ndarray:
+    """Simulate a discrete state-space system from rest; ``u`` is ``(n_samples, n_in)``."""
+    A, B, C, D = ss_data(sys)
+    x = np.zeros(A.shape[0])
+    y = np.empty((u.shape[0], C.shape[0]))
+    Bu = u @ B.T
+    Du = u @ D.T
+    for k in range(u.shape[0]):
+        y[k] = C @ x + Du[k]
+        x = A @ x + Bu[k]
+    return y
+
+
+def _dc_gain(sys: control.StateSpace) -> np.ndarray:
+    A, B, C, D = ss_data(sys)
+    if A.size == 0:
+        return D
+    return C @ np.linalg.solve(np.eye(A.shape[0]) - A, B) + D
+
+
+def _spectral_radius(a: np.ndarray) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(a)))) if a.size else 0.0
+
+
+# ------------------------------------------------------------------ fast path
+def _dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
+          S: np.ndarray) -> np.ndarray:
+    """Stabilising solution of the discrete ARE with indefinite ``R``.
+
+    ``X = A'XA - (A'XB + S)(R + B'XB)^{-1}(B'XA + S') + Q`` from the deflating
+    subspace of the extended symplectic pencil (Van Dooren 1981), ordered by QZ.
+    Unlike :func:`scipy.linalg.solve_discrete_are` it accepts stable eigenvalues
+    close to the unit circle -- the lightly damped transmission zeros of a
+    square collocated plant put them there; genuine unit-circle eigenvalues
+    still raise.
+    """
+    n, m = B.shape
+    H = np.block([[A, np.zeros((n, n)), B], [-Q, np.eye(n), -S], [S.T, np.zeros((m, n)), R]])
+    J = np.block([[np.eye(n), np.zeros((n, n + m))],
+                  [np.zeros((n, n)), A.T, np.zeros((n, m))],
+                  [np.zeros((m, n)), -B.T, np.zeros((m, m))]])
+    q, _ = np.linalg.qr(H[:, -m:], mode="complete")
+    H = q[:, m:].T @ H[:, :2 * n]
+    J = q[:, m:].T @ J[:, :2 * n]
+    _, _, alpha, beta, _, Z = sla.ordqz(H, J, sort="iuc", output="real")
+    lam = np.abs(alpha) / np.maximum(np.abs(beta), 1e-300)
+    inner = np.sort(lam)[:n]
+    if inner.max() >= 1.0 - 1e-12 or np.sort(lam)[n] <= 1.0 + 1e-12:
+        raise np.linalg.LinAlgError("symplectic pencil has eigenvalues on the unit circle")
+    U11, U21 = Z[:n, :n], Z[n:, :n]
+    X = np.linalg.solve(U11.T, U21.T).T
+    return 0.5 * (X + X.T)
+
+
+def _fast_full_information(P: GeneralizedPlant, gamma_tol: float = 1e-5,
+                           max_steps: int = 60) -> tuple[control.StateSpace, float, int]:
+    """Disturbance-feedforward optimum via full information, one Riccati per gamma.
+
+    The plant has ``y = w`` and ``P22 = 0`` (DESIGN.md section 7, last
+    paragraph), so the controller can run an exact copy of the plant and the
+    output-feedback optimum equals the full-information one. After the
+    relative-degree advance of :func:`spatial_hinf.plant.tracking_plant`,
+    ``D12`` has full column rank and each gamma is tested by the discrete FI
+    Riccati equation (Stoorvogel 1992; Green & Limebeer 1995, ch. 11)
+    ``X = A'XA + C'C - (A'XB + C'D) H^{-1} (B'XA + D'C)``,
+    ``H = D'D - diag(gamma^2 I, 0) + B'XB``: feasible iff a stabilising
+    ``X >= 0`` exists with ``H_uu > 0`` and ``H_ww - H_wu H_uu^{-1} H_uw < 0``;
+    the controller is ``u = -H_uu^{-1} ((B2'XA + D12'C1) x + H_uw w)`` run on an
+    exact copy of the plant. Geometric bisection, at most ``max_steps`` levels;
+    the final level is verified by closing the loop and recomputing its norm,
+    and backed off until verified (trap 7).
+    """
+    S = P.sys
+    nw, nu, nz = P.n_w, P.ncon, P.n_z
+    Ts = float(S.dt)
+    A = np.asarray(S.A, dtype=float)
+    B1, B2 = S.B[:, :nw], S.B[:, nw:]
+    C1, D11, D12 = S.C[:nz], S.D[:nz, :nw], S.D[:nz, nw:]
+    U, sv, Vt = np.linalg.svd(D12, full_matrices=False)
+    if sv.size < nu or sv[-1] <= 1e-12 * sv[0]:
+        raise SolverError("fast: D12 is rank deficient, so the full-information Riccati "
+                          "does not apply; use method='lmi'")
+    Tu = Vt.T / sv  # whitened controls: D12 Tu has orthonormal columns
+    B2, D12 = B2 @ Tu, D12 @ Tu
+    # diagonal state scaling (equilibrate A and the input/output maps)
+    big = np.zeros((A.shape[0],) * 2)
+    big += np.abs(A)
+    _, (sc, _) = sla.matrix_balance(big + np.diag(np.abs(np.hstack([B1, B2])).sum(1)
+                                                  + np.abs(C1).sum(0) + 1e-300),
+                                    permute=False, separate=True)
+    A = A * sc[None, :] / sc[:, None]
+    B1, B2, C1 = B1 / sc[:, None], B2 / sc[:, None], C1 * sc[None, :]
+    Bb, Db = np.hstack([B1, B2]), np.hstack([D11, D12])
+    Q0, S0 = C1.T @ C1, C1.T @ Db
+    Pperp = np.eye(nz) - D12 @ D12.T
+    g_min = np.sqrt(max(np.linalg.eigvalsh(D11.T @ Pperp @ D11).max(), 0.0))
+
+    _why: list[str] = []
+
+    def test(g: float) -> control.StateSpace | None:
+        R = Db.T @ Db - np.diag(np.r_[np.full(nw, g * g), np.zeros(nu)])
+        try:
+            X = _dare(A, Bb, Q0, R, S0)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            _why.append(f"are: {exc}")
+            return None
+        X = 0.5 * (X + X.T)
+        ev = np.linalg.eigvalsh(X)
+        if not np.all(np.isfinite(ev)) or ev.min() < -1e-5 * max(1e-12, abs(ev).max()):
+            _why.append(f"X not psd ({ev.min():.3g} vs {abs(ev).max():.3g})")
+            return None
+        H = R + Bb.T @ X @ Bb
+        Huu, Huw = H[nw:, nw:], H[nw:, :nw]
+        if np.linalg.eigvalsh(Huu).min() <= 0:
+            _why.append("H_uu not pd")
+            return None
+        if np.linalg.eigvalsh(H[:nw, :nw] - Huw.T @ np.linalg.solve(Huu, Huw)).max() >= 0:
+            _why.append("H_ww schur not nd")
+            return None
+        Kx = -np.linalg.solve(Huu, B2.T @ X @ A + D12.T @ C1)
+        Kw = -np.linalg.solve(Huu, Huw)
+        if _spectral_radius(A + B2 @ Kx) >= 1.0:
+            _why.append("unstable")
+            return None
+        # Q: exact copy of the plant driven by w and its own u, in original coordinates
+        a = A + B2 @ Kx
+        b = B1 + B2 @ Kw
+        a = a * sc[:, None] / sc[None, :]
+        b = b * sc[:, None]
+        cx = (Tu @ Kx) / sc[None, :]
+        return make_ss(a, b, cx, Tu @ Kw, Ts)
+
+    # u = 0 is admissible: any level above ||P11|| (a frequency-sweep estimate with
+    # margin suffices, the Riccati test below decides) starts the bisection
+    w = np.exp(1j * np.pi * np.linspace(0.0, 1.0, 400) ** 2)
+    p11 = make_ss(S.A, S.B[:, :nw], S.C[:nz], S.D[:nz, :nw], Ts)
+    hi = 2.0 * max(np.linalg.norm(p11(z), 2) for z in w) + 1e-300
+    lo = max(g_min, hi * 1e-9)
+    best = test(hi)
+    steps = 1
+    while best is None and steps < 8:  # u = 0 is admissible, so this is rare
+        hi *= 4.0
+        best = test(hi)
+        steps += 1
+    if best is None:
+        raise SolverError("fast: no gamma level passed the full-information Riccati test "
+                          f"(last: {_why[-1] if _why else '?'}); try method='lmi'")
+    while hi / lo > 1.0 + gamma_tol and steps < max_steps:
+        g = np.sqrt(lo * hi)
+        Q = test(g)
+        steps += 1
+        if Q is None:
+            lo = g
+        else:
+            hi, best = g, Q
+    for _ in range(20):  # verify; back off if rounding fooled the test near the optimum
+        # with y = w and P22 = 0 the loop through Q's exact plant copy reduces to
+        # (A + B2 Kx, B1 + B2 Kw, C1 + D12 Kx, D11 + D12 Kw); _certify later checks
+        # the full interconnection independently
+        n = A.shape[0]
+        a_, b_, c_, d_ = ss_data(best)
+        cl = make_ss(a_, b_, S.C[:nz] + S.D[:nz, nw:] @ c_[:, :n] @ np.eye(n),
+                     S.D[:nz, :nw] + S.D[:nz, nw:] @ d_, Ts)
+        nrm = hinf_norm(cl) if _spectral_radius(np.asarray(cl.A)) < 1.0 else np.inf
+        if nrm <= hi * (1.0 + 1e-3):
+            return best, max(nrm, hi), steps
+        hi *= 1.0 + 10 * gamma_tol * 2 ** _
+        best = test(hi) or best
+        steps += 1
+    raise SolverError(f"fast: the full-information controller at gamma {hi:.6g} did not "
+                      "verify; try method='lmi'")
+
+
+# ----------------------------------------------------------------- the design
+@dataclass(frozen=True)
+class FeedforwardDesign:
+    """A certified preview feedforward controller (paper Sec. 4.2, eq. 9).
+
+    Attributes
+    ----------
+    kind : str
+        ``"global"`` or ``"local"``.
+    K : control.StateSpace
+        Discrete controller from the reference ``r_0`` fed ``tau`` samples ahead
+        to the actuator forces, ``K = M Q`` (for analysis and export; run it with
+        :meth:`apply`, which keeps the cascade).
+    Q, M : control.StateSpace
+        The designed stable parameter and the coprime factor (``K = M Q``).
+    gamma : float
+        Certified ``||T_w||_inf`` (independently recomputed).
+    certificate : Certificate
+        Closed-loop spectral radius, recomputed norm, claimed bound.
+    dc_error : float
+        Relative DC tracking error ``||E_ref - C_perf N(1) Q(1)|| / ||E_ref||``.
+    plant : GeneralizedPlant
+        The plant the design solved.
+    tau : int
+        Preview in samples.
+    Ts : float
+        Sample time.
+    half_sample : bool
+        Feed the reference ``tau + 1/2`` samples ahead (sampling zeros cancelled,
+        DESIGN.md section 7, trap 5).
+    method, status : str
+        Solver used and its status.
+    wall_time : float
+        Seconds spent in the synthesis.
+    settings : dict
+        The options that produced the design (JSON-serialisable).
+    """
+
+    kind: str
+    K: control.StateSpace
+    Q: control.StateSpace
+    M: control.StateSpace
+    gamma: float
+    certificate: Certificate
+    dc_error: float
+    plant: GeneralizedPlant
+    tau: int
+    Ts: float
+    half_sample: bool
+    method: str
+    status: str
+    wall_time: float
+    settings: dict = field(default_factory=dict)
+
+    def reference_ahead(self, r: np.ndarray) -> np.ndarray:
+        """The reference shifted ``tau`` (+1/2) samples ahead, held at its last value.
+
+        Parameters
+        ----------
+        r : array_like, shape (n_samples,) or (n_samples, n_ref)
+            Reference ``r_z(k Ts)``.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_samples, n_ref)
+        """
+        r = as_array("r", r, ndim=(1, 2))
+        r2 = r[:, None] if r.ndim == 1 else r
+        if r2.shape[1] != self.Q.ninputs:
+            raise fail("r", f"{self.Q.ninputs} reference channel(s)", r2.shape[1])
+        k = np.arange(r2.shape[0]) + self.tau + (0.5 if self.half_sample else 0.0)
+        idx = np.arange(r2.shape[0])
+        return np.column_stack([np.interp(k, idx, r2[:, j]) for j in range(r2.shape[1])])
+
+    def apply(self, r: np.ndarray) -> np.ndarray:
+        """Actuator forces for a reference, run as the cascade ``Q -> M`` (trap 6).
+
+        Parameters
+        ----------
+        r : array_like, shape (n_samples,) or (n_samples, n_ref)
+            Reference ``r_z(k Ts)`` on the sample grid (the preview shift is
+            applied here: the controller sees ``r(k + tau (+1/2))``).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_samples, n_u)
+        """
+        v = _dlsim(self.Q, self.reference_ahead(r))
+        return _dlsim(self.M, v)
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write controller, plant, settings and certificate to one ``.npz`` file.
+
+        The file holds plain arrays (``Q_A``, ..., ``M_D``, ``K_A``, ..., ``P_A``, ...)
+        and a JSON header, so a real-time implementation can read it without
+        this library. Written atomically.
+
+        Parameters
+        ----------
+        path : path-like
+
+        Returns
+        -------
+        pathlib.Path
+        """
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_suffix(path.suffix + ".npz")
+        arrays: dict[str, np.ndarray] = {}
+        for name, sys in (("Q", self.Q), ("M", self.M), ("K", self.K), ("P", self.plant.sys)):
+            for part, m in zip("ABCD", ss_data(sys), strict=True):
+                arrays[f"{name}_{part}"] = m
+        header = {
+            "format": "spatial_hinf.FeedforwardDesign/1", "kind": self.kind, "tau": self.tau,
+            "Ts": self.Ts, "half_sample": self.half_sample, "method": self.method,
+            "status": self.status, "gamma": self.gamma, "dc_error": self.dc_error,
+            "wall_time": self.wall_time, "nmeas": self.plant.nmeas, "ncon": self.plant.ncon,
+            "certificate": {k: getattr(self.certificate, k) for k in
+                            ("spectral_bound", "stable", "norm", "gamma_claimed", "tol",
+                             "lmi_residual")},
+            "settings": self.settings,
+        }
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, header=np.array(json.dumps(header)), **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return path
+
+
+def load_design(path: str | os.PathLike, *, rtol: float = 1e-6) -> FeedforwardDesign:
+    """Load a design written by :meth:`FeedforwardDesign.save` and re-verify it.
+
+    The closed loop ``F_l(P, Q)`` is rebuilt from the stored matrices, its
+    stability checked and its H-infinity norm recomputed by
+    :func:`spatial_hinf.hinf_norm`; it must equal the stored gamma.
+
+    Parameters
+    ----------
+    path : path-like
+    rtol : float
+        Relative tolerance of the re-verification.
+
+    Returns
+    -------
+    FeedforwardDesign
+
+    Raises
+    ------
+    InputError
+        If the file is not a design file.
+    CertificateError
+        If the stored controller fails re-verification.
+    """
+    with np.load(Path(path), allow_pickle=False) as data:
+        if "header" not in data:
+            raise fail("path", "a file written by FeedforwardDesign.save", f"keys {list(data)}")
+        h = json.loads(str(data["header"]))
+        mats = {k: data[k] for k in data.files if k != "header"}
+    Ts = float(h["Ts"])
+
+    def sys(name: str) -> control.StateSpace:
+        return make_ss(*(mats[f"{name}_{p}"] for p in "ABCD"), Ts)
+
+    plant = GeneralizedPlant(sys("P"), int(h["nmeas"]), int(h["ncon"]))
+    Q, M, K = sys("Q"), sys("M"), sys("K")
+    cert = _certify(plant, Q, M, h["gamma"], rtol)
+    if abs(cert.norm - h["gamma"]) > rtol * h["gamma"]:
+        raise CertificateError(f"{path}: stored gamma {h['gamma']:.9g} but the stored "
+                               f"controller achieves {cert.norm:.9g}")
+    return FeedforwardDesign(h["kind"], K, Q, M, float(cert.norm), cert, float(h["dc_error"]),
+                             plant, int(h["tau"]), Ts, bool(h["half_sample"]), h["method"],
+                             h["status"], float(h["wall_time"]), h["settings"])
+
+
+def _certify(plant: GeneralizedPlant, Q: control.StateSpace, M: control.StateSpace,
+             claimed: float, tol: float) -> Certificate:
+    """Independent certificate: Q, M (hence K) and F_l(P, Q) stable, norm recomputed."""
+    for name, s in (("Q", Q), ("M", M)):
+        rho = _spectral_radius(np.asarray(s.A))
+        if rho >= 1.0:
+            raise CertificateError(f"{name} is unstable (spectral radius {rho:.9f}); "
+                                   "the feedforward would diverge")
+    cl = plant.lft(Q)
+    rho = _spectral_radius(np.asarray(cl.A))
+    stable = rho < 1.0
+    norm = hinf_norm(cl) if stable else np.inf
+    cert = Certificate(rho, bool(stable), float(norm), float(claimed), float(tol), None)
+    if not cert.ok:
+        raise CertificateError(f"closed loop failed verification: stable={stable}, "
+                               f"recomputed norm {norm:.9g} > claimed {claimed:.9g}")
+    return cert
+
+
+_METHODS = ("lmi", "riccati", "fast")
+
+
+def _design(kind: str, model: ModalModel, C_perf: np.ndarray, E_ref: np.ndarray,
+            input_map: np.ndarray, *, tau: int, Ts: float, W_r0: Any, W_e: Any, method: str,
+            F: np.ndarray | None, cancel_sampling_zeros: bool, settings: dict,
+            solver: str = "CLARABEL") -> FeedforwardDesign:
+    if not isinstance(model, ModalModel):
+        raise fail("model", "a ModalModel", type(model).__name__)
+    if not isinstance(tau, (int, np.integer)) or isinstance(tau, bool) or tau < 0:
+        raise fail("tau", "a non-negative integer number of samples", repr(tau))
+    if method not in _METHODS:
+        raise fail("method", "one of " + ", ".join(map(repr, _METHODS)), repr(method))
+    Ts = check_positive("Ts", Ts)
+    G = design_model(model, Ts, cancel_sampling_zeros=cancel_sampling_zeros)
+    Wf = _discrete_weight("W_r0", W_r0, Ts, siso=True)
+    if isinstance(W_e, (control.StateSpace, control.TransferFunction)):
+        We = _discrete_weight("W_e", control.ss(W_e), Ts, siso=False)
+    else:
+        We = as_array("W_e", W_e, shape=(None, C_perf.shape[0]))
+    F = _rigid_feedback(model, G) if F is None else F
+    N, M = coprime_factors(G, F)
+    plant = tracking_plant(N, C_perf, E_ref, W_f=Wf, W_e=We, tau=int(tau))
+    t0 = time.perf_counter()
+    if method == "fast":
+        Qw, claimed, iters = _fast_full_information(plant)
+        status = "converged"
+    else:
+        res = hinfsyn(plant.sys, plant.nmeas, plant.ncon, method=method, solver=solver)
+        Qw, claimed, iters, status = res.K, res.gamma, res.iterations, res.status
+    wall = time.perf_counter() - t0
+    cert = _certify(plant, Qw, M, claimed, 1e-3)
+    # N Q stable = G_eta K stable (Bezout); dc tracking error of the unweighted loop
+    NQ = N * Qw
+    dc = np.linalg.norm(E_ref - C_perf @ _dc_gain(NQ), 2) / np.linalg.norm(E_ref, 2)
+    aq, bq, cq, dq = ss_data(Qw)
+    Q = make_ss(aq, bq @ input_map, cq, dq @ input_map, Ts)
+    K = M * Q
+    if dc > 1e-3:
+        warnings.warn(f"{kind} design tracks with a {dc:.2e} relative DC error (> 1e-3): "
+                      "raise the low-frequency gain of W_r0, e.g. "
+                      "spatial_hinf.plant.reference_weight(f_low=3.0)", RuntimeWarning,
+                      stacklevel=3)
+    settings = {**settings, "tau": int(tau), "Ts": Ts, "method": method,
+                "cancel_sampling_zeros": bool(cancel_sampling_zeros), "iterations": int(iters)}
+    return FeedforwardDesign(kind, K, Q, M, cert.norm, cert, float(dc), plant, int(tau), Ts,
+                             bool(cancel_sampling_zeros), method, status, wall, settings)
+
+
+def _paper_We(n: int) -> np.ndarray:
+    return np.diag([PAPER_WE_HEAD] * min(4, n) + [1.0] * max(0, n - 4))
+
+
+def design_global_feedforward(model: ModalModel, shapes: Any, domain: Any, *, tau: int = 5,
+                              Ts: float = 1e-4, W_r0: Any = None, W_e: Any = None,
+                              weight: Any = None, method: str = "fast",
+                              paper_weights: bool = False, ref_modes: tuple[int, ...] = (0,),
+                              quadrature: str = "trapezoid", n_quad: int | None = None,
+                              F: np.ndarray | None = None, cancel_sampling_zeros: bool = True,
+                              Lt: np.ndarray | None = None) -> FeedforwardDesign:
+    """Global preview feedforward: minimise the weighted spatial norm of eq. (7).
+
+    Builds ``Upsilon`` over ``domain`` (eq. 6), ``Lt`` (Lemma 1), the plant of
+    eq. (9) with ``-W_e Lt G_eta`` in ``P12`` and solves it.
+
+    Parameters
+    ----------
+    model : ModalModel
+        Design model (e.g. identified, restricted to the control actuators).
+    shapes : callable
+        ``L(rho)``: points ``(N, 2)`` -> ``(N, n_m)`` (a :class:`ModeShapes`).
+    domain : Disc, Rectangle or Polygon
+        Region ``D`` of the spatial norm (the wafer).
+    tau : int
+        Preview in samples (paper: 5).
+    Ts : float
+        Sample time (paper: 1e-4 s).
+    W_r0 : control.StateSpace, optional
+        SISO reference weight (default :func:`default_reference_weight`;
+        ``paper_weights=True``: the 1 kHz low-pass ``f_1``).
+    W_e : array_like or control.StateSpace, optional
+        Output weight (default: paper's ``diag(20, 20, 20, 20, 1, ...)``).
+    weight : callable, optional
+        Spatial weighting ``lambda(rho)`` of the norm (paper: 1).
+    method : {"fast", "lmi", "riccati"}
+        Solver (all give the same optimum; see module docstring).
+    paper_weights : bool
+        Reproduce the literal paper weighting.
+    ref_modes : tuple of int
+        Modes with non-zero reference (paper: heave).
+    quadrature, n_quad : str, int
+        Quadrature of the Gram matrix (paper: trapezoid).
+    F : array_like, optional
+        Stabilising state feedback for the coprime factors.
+    cancel_sampling_zeros : bool
+        Cancel the ZOH sampling zeros (paper advice; on by default).
+    Lt : array_like, optional
+        Use this spatial factor instead of computing it.
+
+    Returns
+    -------
+    FeedforwardDesign
+
+    Raises
+    ------
+    InputError
+        Bad options (tau < 0, weights, Ts above Nyquist, ...).
+    SolverError, InfeasibleError, CertificateError
+        From the synthesis.
+    """
+    from .spatial import spatial_factor, spatial_gram
+
+    n = model.n_modes
+    if Lt is None:
+        Ups = spatial_gram(shapes, domain, weight=weight, quadrature=quadrature, n=n_quad)
+        Lt = spatial_factor(Ups)
+    Lt = as_array("Lt", Lt, shape=(n, n))
+    refs = list(ref_modes)
+    if not refs or min(refs) < 0 or max(refs) >= n:
+        raise fail("ref_modes", f"mode indices in [0, {n})", refs)
+    W_r0 = (lowpass2(1000.0) if paper_weights else default_reference_weight()) \
+        if W_r0 is None else W_r0
+    W_e = _paper_We(n) if W_e is None else W_e
+    settings = {"paper_weights": bool(paper_weights), "ref_modes": refs,
+                "quadrature": quadrature}
+    return _design("global", model, Lt, Lt[:, refs], np.eye(len(refs)), tau=tau, Ts=Ts,
+                   W_r0=W_r0, W_e=W_e, method=method, F=F,
+                   cancel_sampling_zeros=cancel_sampling_zeros, settings=settings)
+
+
+def design_local_feedforward(model: ModalModel, points: np.ndarray, *, shapes: Any = None,
+                             tau: int = 5, Ts: float = 1e-4, W_r0: Any = None,
+                             W_e: Any = None, method: str = "fast", paper_weights: bool = False,
+                             ref_modes: tuple[int, ...] = (0,),
+                             F: np.ndarray | None = None,
+                             cancel_sampling_zeros: bool = True) -> FeedforwardDesign:
+    """Local preview feedforward at the sensor points (paper Sec. 5.2, the baseline).
+
+    ``L_bar = L(rho_bar)`` replaces ``Lt``, ``W_r = f_1 I_4``, ``W_e = I_4``: the
+    local outputs track their references; the flexible modes are free.
+
+    Parameters
+    ----------
+    model : ModalModel
+        Design model.
+    points : array_like, shape (n_p, 2)
+        Local sensor coordinates ``rho_bar``.
+    shapes : callable, optional
+        ``L(rho)``; default: ``model.L_hat`` rows at matching ``model.sensor_xy``.
+    tau, Ts, W_r0, W_e, method, paper_weights, ref_modes, F, cancel_sampling_zeros
+        As in :func:`design_global_feedforward` (``W_e`` default ``I``).
+
+    Returns
+    -------
+    FeedforwardDesign
+        Its ``K`` takes the same reference ``r_0`` as the global design: the local
+        references are ``L_bar[:, ref_modes] r_0``.
+
+    Raises
+    ------
+    InputError
+        If the points do not match sensors of the model (without ``shapes``).
+    """
+    pts = as_points("points", points)
+    if shapes is None:
+        if model.sensor_xy is None:
+            raise fail("shapes", "mode shapes (the model has no sensor_xy to look up)", None)
+        d = np.linalg.norm(model.sensor_xy[None, :, :] - pts[:, None, :], axis=2)
+        idx = d.argmin(axis=1)
+        if np.any(d[np.arange(len(pts)), idx] > 1e-9):
+            raise fail("points", "coordinates of the model's sensors (or pass shapes=)",
+                       pts.tolist())
+        Lbar = model.L_hat[idx]
+    else:
+        Lbar = as_array("shapes(points)", shapes(pts), shape=(len(pts), model.n_modes))
+    refs = list(ref_modes)
+    W_r0 = (lowpass2(1000.0) if paper_weights else default_reference_weight()) \
+        if W_r0 is None else W_r0
+    W_e = np.eye(len(pts)) if W_e is None else W_e
+    settings = {"paper_weights": bool(paper_weights), "ref_modes": refs,
+                "points": pts.tolist()}
+    return _design("local", model, Lbar, np.eye(len(pts)), Lbar[:, refs], tau=tau, Ts=Ts,
+                   W_r0=W_r0, W_e=W_e, method=method, F=F,
+                   cancel_sampling_zeros=cancel_sampling_zeros, settings=settings)
+
+

@@ -1,0 +1,397 @@
+"""The wafer-stage study of paper Sec. 5.2: global vs local feedforward on the truth.
+
+The *truth* (all modes of :class:`spatial_hinf.WaferStage`, not the fitted model)
+is simulated in discrete time (exact ZOH at ``Ts``) with
+
+* the feedforward ``u_ff = K r`` fed the reference ``tau`` (+1/2) samples ahead;
+* a stabilising, rigid-body decoupled feedback of about 100 Hz bandwidth on the
+  4 local sensors, acting on the error w.r.t. the model-predicted local outputs
+  (so it stays out of the way of the feedforward during the motion and only
+  counteracts drift, paper Sec. 5.2);
+* a 4th-order point-to-point reference ``r_z(t)`` (Fig. 10) and a point of
+  interest ``rho(t)`` sweeping back and forth over the wafer.
+
+Outputs: forces, local sensor errors (Fig. 11), ``e_z(t) = r_z(t) - z(rho(t), t)``
+with the truth's mode shapes (Fig. 12) and the spatial RMS error over the wafer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from ._validate import as_array, check_positive, fail
+from .feedforward import FeedforwardDesign, _dlsim
+from .modal import ModalModel
+from .synthesis._common import bilinear_c2d, make_ss, ss_data
+from .wafer_stage import WaferStage
+
+__all__ = [
+    "Reference",
+    "SimulationResult",
+    "feedback_controller",
+    "physical_floor",
+    "point_of_interest",
+    "point_to_point",
+    "simulate",
+]
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A sampled reference trajectory ``r_z(k Ts)`` with its derivatives.
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Time in s.
+    r, v, a : numpy.ndarray
+        Position (m), velocity (m/s), acceleration (m/s^2).
+    Ts : float
+        Sample time.
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    Ts: float
+
+
+def point_to_point(stroke: float = 1e-3, velocity: float = 0.05, acceleration: float = 5.0,
+                   jerk: float = 5e3, snap: float = 1e7, *, Ts: float = 1e-4,
+                   t_start: float = 0.02, duration: float = 0.3) -> Reference:
+    """Fourth-order (snap-limited) point-to-point move in z (paper Fig. 10).
+
+    Built as a velocity pulse of width ``stroke / velocity`` convolved with unit
+    boxes of widths ``velocity/acceleration``, ``acceleration/jerk`` and
+    ``jerk/snap``: each convolution bounds one more derivative.
+
+    Parameters
+    ----------
+    stroke : float
+        Move length in m (non-zero).
+    velocity, acceleration, jerk, snap : float
+        Bounds (SI units), all positive.
+    Ts : float
+        Sample time.
+    t_start : float
+        Start of the move (s).
+    duration : float
+        Total simulated time (s); must contain the move.
+
+    Returns
+    -------
+    Reference
+
+    Raises
+    ------
+    InputError
+        On a zero stroke, non-positive bounds, or a move longer than ``duration``.
+    """
+    stroke = float(stroke)
+    if not np.isfinite(stroke) or stroke == 0.0:
+        raise fail("stroke", "a non-zero finite move length in m", stroke)
+    v, a = check_positive("velocity", velocity), check_positive("acceleration", acceleration)
+    j, s = check_positive("jerk", jerk), check_positive("snap", snap)
+    Ts = check_positive("Ts", Ts)
+    widths = [abs(stroke) / v, v / a, a / j, j / s]
+    n = int(round(check_positive("duration", duration) / Ts))
+    k0 = int(round(check_positive("t_start", t_start, strict=False) / Ts))
+    vel = np.ones(max(1, int(round(widths[0] / Ts)))) * np.sign(stroke) * v
+    for w in widths[1:]:
+        m = max(1, int(round(w / Ts)))
+        vel = np.convolve(vel, np.ones(m) / m)
+    vel *= stroke / (vel.sum() * Ts)  # exact stroke after rounding of the widths
+    if k0 + vel.size + 1 > n:
+        raise fail("duration", f"at least {(k0 + vel.size + 1) * Ts:.4f} s (start + move)",
+                   duration)
+    vz = np.zeros(n)
+    vz[k0:k0 + vel.size] = vel
+    r = np.concatenate([[0.0], np.cumsum(vz)[:-1]]) * Ts
+    acc = np.gradient(vz, Ts)
+    return Reference(np.arange(n) * Ts, r, vz, acc, Ts)
+
+
+def point_of_interest(t: np.ndarray, center: tuple[float, float], radius: float, *,
+                      period: float = 0.1, amplitude: float = 0.85,
+                      wafer: Any = None) -> np.ndarray:
+    """Point of interest ``rho(t)`` sweeping back and forth across the wafer (Fig. 10).
+
+    ``x`` follows a triangle wave over ``+- amplitude * radius`` about the centre
+    with the given period, ``y`` a slower sine of half that amplitude.
+
+    Parameters
+    ----------
+    t : array_like
+        Times in s.
+    center, radius : tuple, float
+        The wafer disc.
+    period : float
+        Period of the x sweep in s.
+    amplitude : float
+        Fraction of the radius swept.
+    wafer : Disc, optional
+        If given, every point is checked to lie on it.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 2)
+
+    Raises
+    ------
+    InputError
+        If the path leaves the wafer.
+    """
+    t = as_array("t", t, ndim=1)
+    period = check_positive("period", period)
+    ph = (t / period) % 1.0
+    tri = 4 * np.abs(ph - 0.5) - 1.0
+    x = center[0] + amplitude * radius * tri
+    y = center[1] + 0.5 * amplitude * radius * np.sin(2 * np.pi * t / (3.1 * period))
+    xy = np.column_stack([x, y])
+    d = np.hypot(x - center[0], y - center[1])
+    if np.any(d > radius * (1 + 1e-12)):
+        raise fail("amplitude", "a path rho(t) on the wafer", f"max distance {d.max():.4f} m "
+                   f"from the centre > radius {radius} m")
+    if wafer is not None and not np.all(wafer.contains(xy)):
+        raise fail("rho(t)", "points on the wafer", "points outside")
+    return xy
+
+
+def feedback_controller(model: ModalModel, sensor_xy: np.ndarray, Ts: float, *,
+                        bandwidth_hz: float = 100.0, lowpass_hz: float = 500.0,
+                        notch_modes: int = 2) -> control.StateSpace:
+    """Rigid-body decoupled PD feedback with low-pass, discretised (Tustin).
+
+    The 4 local sensors are mapped to heave/pitch/roll by the pseudo-inverse of
+    their rigid-body shapes (exactly ``1, x - x_c, y - y_c``); each DOF gets a
+    lead-lag PD with crossover ``bandwidth_hz`` (modal mass from ``R_rig``) and
+    a 2nd-order low-pass at ``lowpass_hz``; forces are mapped back through
+    ``R_rig^+``. Notches at the first ``notch_modes`` flexible modes of the
+    model keep the loop stable on the truth (its 2nd flexible mode is close to
+    collocated and otherwise destabilised). Input: the error ``y_pred - y``
+    (m); output: forces (N).
+
+    Parameters
+    ----------
+    model : ModalModel
+        Design model (its rigid rows and shapes).
+    sensor_xy : array_like
+        Local sensor coordinates.
+    Ts : float
+        Sample time.
+    bandwidth_hz, lowpass_hz : float
+        Crossover and low-pass frequencies.
+    notch_modes : int
+        Number of flexible modes notched.
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete controller (4 inputs, ``n_u`` outputs).
+    """
+    nr = model.n_rigid
+    sel = np.linalg.norm(model.sensor_xy[None] - np.asarray(sensor_xy)[:, None], axis=2
+                         ).argmin(axis=1)
+    Lr = model.L_hat[sel, :nr]
+    Rr = model.R[:nr]
+    wc = 2 * np.pi * bandwidth_hz
+    # plant per rigid DOF after decoupling: 1/s^2 (unit modal mass in our scaling)
+    wz, wp = wc / 3.0, wc * 3.0
+    k = wc ** 2 / 3.0  # |k (1 + jwc/wz)/(1 + jwc/wp)| / wc^2 = 1 at crossover
+    wl = 2 * np.pi * lowpass_hz
+    # product of small state-space factors (a high-order tf is ill-conditioned)
+    c = control.ss(control.tf([k / wz, k], [1 / wp, 1.0]))
+    c = c * control.ss(control.tf([wl ** 2], [1.0, 1.4 * wl, wl ** 2]))
+    for wn in model.omega[nr:nr + notch_modes]:
+        c = c * control.ss(control.tf([1.0, 0.04 * wn, wn ** 2], [1.0, 1.0 * wn, wn ** 2]))
+    cd = make_ss(*bilinear_c2d(*ss_data(c), scale=2.0 / Ts), Ts)
+    blk = control.append(*([cd] * nr))
+    a, b, cc, d = ss_data(blk)
+    Tin = np.linalg.pinv(Lr)  # sensors -> rigid coordinates
+    Tout = np.linalg.pinv(Rr)  # rigid modal forces -> actuators
+    return make_ss(a, b @ Tin, Tout @ cc, Tout @ d @ Tin, Ts)
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time histories of one closed-loop run on the truth.
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Time (s).
+    r : numpy.ndarray
+        Reference ``r_z`` (m).
+    u : numpy.ndarray, shape (n, n_u)
+        Total actuator forces (N).
+    e_local : numpy.ndarray, shape (n, 4)
+        Local sensor errors ``r_z - y_i`` (m), paper Fig. 11.
+    e_z : numpy.ndarray
+        Error at the point of interest ``r_z - z(rho(t), t)`` (m), Fig. 12.
+    rms_wafer : numpy.ndarray
+        Spatial RMS of ``r_z - z(rho, t)`` over the wafer at each time (m).
+    rho : numpy.ndarray, shape (n, 2)
+        Point of interest (m).
+    mode_contrib : numpy.ndarray, shape (n, n_modes)
+        ``L_i(rho(t)) eta_i(t)`` of the truth's modes (m).
+    metrics : dict
+        ``peak_ez``, ``rms_ez``, ``peak_local``, ``rms_local``, ``rms_wafer``,
+        ``peak_wafer`` (SI units).
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+    e_local: np.ndarray
+    e_z: np.ndarray
+    rms_wafer: np.ndarray
+    rho: np.ndarray
+    mode_contrib: np.ndarray
+    metrics: dict = field(default_factory=dict)
+
+
+def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
+             rho: np.ndarray, *, feedback: control.StateSpace | None = None,
+             predictor: ModalModel | None = None, n_wafer: int = 24) -> SimulationResult:
+    """Closed-loop simulation of the truth with feedforward and feedback (Sec. 5.2).
+
+    Parameters
+    ----------
+    design : FeedforwardDesign
+        The feedforward (run as its cascade ``Q -> M`` by :meth:`~FeedforwardDesign.apply`).
+    stage : WaferStage
+        The truth (all its modes are simulated).
+    reference : Reference
+        ``r_z``.
+    rho : array_like, shape (n, 2)
+        Point of interest at every sample.
+    feedback : control.StateSpace, optional
+        Feedback from ``y_pred - y`` (4 local sensors) to forces; ``None``: open loop.
+    predictor : ModalModel, optional
+        Model predicting the local outputs from the feedforward forces (the design
+        model on the local sensors); required with ``feedback``.
+    n_wafer : int
+        Quadrature order for the spatial RMS over the wafer.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    InputError
+        On mismatched lengths, or a preview longer than the simulated horizon.
+    """
+    Ts = design.Ts
+    n = reference.r.size
+    rho = as_array("rho", rho, shape=(n, 2))
+    if design.tau >= n:
+        raise fail("tau", f"a preview shorter than the simulated horizon ({n} samples)",
+                   design.tau)
+    if not np.isclose(reference.Ts, Ts):
+        raise fail("reference.Ts", f"the design's sample time {Ts}", reference.Ts)
+    u_ff = design.apply(reference.r)
+    truth = stage.truth_model(sensor_xy=stage.local_sensor_xy,
+                              actuator_xy=stage.local_actuator_xy)
+    Gt = truth.discretize(Ts, outputs="modal")
+    At, Bt = np.asarray(Gt.A), np.asarray(Gt.B)
+    nm = truth.n_modes
+    Cy = np.hstack([truth.L_hat, np.zeros((4, nm))])
+    if feedback is not None:
+        if predictor is None:
+            raise fail("predictor", "the design model on the local sensors", None)
+        y_pred = _dlsim(predictor.discretize(Ts), u_ff)
+        ak, bk, ck, dk = ss_data(feedback)
+        # closed loop: x+ = At x + Bt (u_ff + u_fb), u_fb = K(y_pred - Cy x)
+        nx, nk = At.shape[0], ak.shape[0]
+        A = np.block([[At - Bt @ dk @ Cy, Bt @ ck], [-bk @ Cy, ak]])
+        B = np.block([[Bt, Bt @ dk], [np.zeros((nk, Bt.shape[1])), bk]])
+        C = np.block([[np.eye(nx), np.zeros((nx, nk))], [-dk @ Cy, ck]])
+        D = np.block([[np.zeros((nx, Bt.shape[1] + 4))], [np.zeros_like(dk), dk]])
+        if np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
+            raise fail("feedback", "a feedback that stabilises the truth",
+                       f"closed-loop spectral radius {np.max(np.abs(np.linalg.eigvals(A))):.6f}")
+        out = _dlsim(make_ss(A, B, C, D, Ts), np.hstack([u_ff, y_pred]))
+        x, u_fb = out[:, :nx], out[:, nx:]
+        u = u_ff + u_fb
+    else:
+        x = _dlsim(make_ss(At, Bt, np.eye(At.shape[0]), np.zeros((At.shape[0], 4)), Ts), u_ff)
+        u = u_ff
+    eta = x[:, :nm]
+    r = reference.r
+    e_local = r[:, None] - eta @ truth.L_hat.T
+    L_rho = stage.truth_shapes(rho)  # (n, nm), one point per sample
+    contrib = L_rho * eta
+    e_z = r - contrib.sum(axis=1)
+    pts, w = stage.wafer.quadrature("gauss", n_wafer)
+    Lw = stage.truth_shapes(pts)
+    ew = r[:, None] - eta @ Lw.T
+    rms_w = np.sqrt((ew ** 2) @ w / w.sum())
+    metrics = {"peak_ez": float(np.max(np.abs(e_z))), "rms_ez": float(np.sqrt(np.mean(e_z ** 2))),
+               "peak_local": float(np.max(np.abs(e_local))),
+               "rms_local": float(np.sqrt(np.mean(e_local ** 2))),
+               "rms_wafer": float(np.sqrt(np.mean(rms_w ** 2))),
+               "peak_wafer": float(np.max(np.abs(ew)))}
+    return SimulationResult(reference.t, r, u, e_local, e_z, rms_w, rho, contrib, metrics)
+
+
+def physical_floor(stage: WaferStage, reference: Reference, rho: np.ndarray, *,
+                   n_wafer: int = 24) -> dict[str, Any]:
+    """Quasi-static floor of ``e_z`` for any LTI feedforward (DESIGN.md section 9).
+
+    While the stage accelerates at ``a(t)``, the actuator forces must supply the
+    rigid-body accelerations ``R_rig u = [a; 0; 0]``; the remaining freedom is the
+    null space of ``R_rig`` (the twist combination of the 4 forces). Quasi-
+    statically each flexible mode deflects by ``R_i u / omega_i^2``. The best any
+    feedforward can do is choose that freedom and a rigid-body offset (affine
+    shape) to minimise the deflection over the wafer in L2 -- the deflection's
+    wafer mean and tilt are cancelled, its shape is not. The floor is that
+    residual deflection times ``a(t)`` along ``rho(t)``.
+
+    Parameters
+    ----------
+    stage : WaferStage
+        The truth.
+    reference : Reference
+        Its acceleration drives the deflection.
+    rho : array_like, shape (n, 2)
+        Point of interest.
+    n_wafer : int
+        Quadrature order over the wafer.
+
+    Returns
+    -------
+    dict
+        ``peak_ez`` (floor of the peak error, m), ``e_z`` (time history) and
+        ``shape`` (residual deflection per unit acceleration at ``rho``).
+    """
+    truth = stage.truth_model(sensor_xy=stage.local_sensor_xy,
+                              actuator_xy=stage.local_actuator_xy)
+    nr = truth.n_rigid
+    Rr, Rf = truth.R[:nr], truth.R[nr:]
+    wf2 = truth.omega[nr:] ** 2
+    u0 = np.linalg.pinv(Rr) @ np.r_[1.0, np.zeros(nr - 1)]
+    Nul = sla.null_space(Rr)
+    pts, w = stage.wafer.quadrature("gauss", n_wafer)
+    Lw = stage.truth_shapes(pts)[:, nr:]
+    # deflection per unit acceleration: d(rho) = L_f (R_f (u0 + Nul alpha)) / w^2 - affine c
+    d0 = Lw @ (Rf @ u0 / wf2)
+    Dn = Lw @ ((Rf @ Nul) / wf2[:, None])
+    Aff = np.column_stack([np.ones(len(pts)), pts - stage.center])
+    Mx = np.hstack([Dn, -Aff])
+    sw = np.sqrt(w)
+    coef = np.linalg.lstsq(Mx * sw[:, None], -d0 * sw, rcond=None)[0]
+    alpha, c = coef[:Nul.shape[1]], coef[Nul.shape[1]:]
+    Lr = stage.truth_shapes(rho)[:, nr:]
+    aff_r = np.column_stack([np.ones(len(rho)), rho - stage.center])
+    shape = Lr @ (Rf @ (u0 + Nul @ alpha) / wf2) - aff_r @ c
+    e = reference.a * shape
+    return {"peak_ez": float(np.max(np.abs(e))), "e_z": e, "shape": shape}
+
+
