@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 
 __all__ = ["main"]
 
@@ -19,25 +18,21 @@ def _progress(msg: str) -> None:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from .simulation import run_study
     from .wafer_stage import WaferStage
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    _progress("building the wafer-stage benchmark (free-free plate, Rayleigh-Ritz)")
-    ws = WaferStage()
     print(f"{'mode':>4}  {'kind':<8}  {'freq [Hz]':>10}  {'zeta [%]':>8}")
-    for row in ws.mode_table():
+    for row in WaferStage().mode_table():
         print(f"{row['mode']:>4}  {row['kind']:<8}  {row['freq_hz']:>10.1f}  "
               f"{100 * row['zeta']:>8.2f}")
-    _progress(f"simulating the FRF measurement (noise {args.noise:g}, seed {args.seed})")
-    frf = ws.measure_frf(noise=args.noise, seed=args.seed)
-    frf.save(out / "frf.npz")
-    from .plotting import plot_frf
-
-    fig = plot_frf(frf, [(0, 0), (1, 0), (10, 2), (20, 5)],
-                   title="Measured FRF of the identification layout")
-    fig.savefig(out / "frf.png", dpi=120)
-    _progress(f"wrote {out / 'frf.png'} and {out / 'frf.npz'}")
+    m = run_study(seed=args.seed, noise=args.noise, out=args.out, json_metrics=args.json,
+                  progress=_progress)
+    g, lo = m["global"], m["local"]
+    print(f"peak |e_z|: global {g['peak_ez']:.3e} m, local {lo['peak_ez']:.3e} m, "
+          f"ratio {m['ratio_peak_ez']:.3f} (physical floor {m['floor_ratio']:.3f})")
+    print(f"wafer RMS:  global {g['rms_wafer']:.3e} m, local {lo['rms_wafer']:.3e} m")
+    print(f"local peak: global {g['peak_local']:.3e} m, local {lo['peak_local']:.3e} m")
+    _progress(f"done in {m['wall_time_s']:.1f} s; results in {args.out}")
     return 0
 
 

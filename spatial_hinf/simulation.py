@@ -32,6 +32,7 @@ from .wafer_stage import WaferStage
 
 __all__ = [
     "Reference",
+    "RigidBodyFeedforward",
     "SimulationResult",
     "feedback_controller",
     "physical_floor",
@@ -395,3 +396,235 @@ def physical_floor(stage: WaferStage, reference: Reference, rho: np.ndarray, *,
     return {"peak_ez": float(np.max(np.abs(e))), "e_z": e, "shape": shape}
 
 
+
+
+@dataclass(frozen=True)
+class RigidBodyFeedforward:
+    """Classical local feedforward: rigid-body mass feedforward through ``R_rig^+``.
+
+    ``u(k) = R_rig^+ [a_z(k); 0; 0]``, ``a_z`` the reference acceleration (a
+    central second difference of ``r_z``): the industrial baseline that makes
+    the local sensors follow the rigid-body motion and ignores the flexible
+    modes (paper Sec. 1, "traditional approach").
+
+    Parameters
+    ----------
+    model : ModalModel
+        Design model (its rigid-body input rows).
+    Ts : float
+        Sample time.
+    """
+
+    model: ModalModel
+    Ts: float
+    tau: int = 1
+
+    def apply(self, r: np.ndarray) -> np.ndarray:
+        """Actuator forces for the reference ``r_z(k Ts)`` (paper eq. 2, rigid rows).
+
+        Parameters
+        ----------
+        r : array_like, shape (n,)
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, n_u)
+        """
+        r = as_array("r", r, ndim=1)
+        # ZOH of a double integrator: the force held over [k, k+1) that moves the
+        # position from r(k) to r(k+1) exactly is the second difference centred
+        # at k + 1/2 -- use r(k+1) - 2 r(k) + r(k-1) shifted by one sample.
+        rp = np.concatenate([r, np.full(2, r[-1])])
+        rm = np.concatenate([[r[0]], r])
+        acc = (rp[1:r.size + 1] - 2 * r + rm[:r.size]) / self.Ts ** 2
+        nr = self.model.n_rigid
+        target = np.zeros((r.size, nr))
+        target[:, 0] = acc
+        return target @ np.linalg.pinv(self.model.R[:nr]).T
+
+
+def run_study(*, seed: int = 0, noise: float = 0.01, out: Any = None, json_metrics: bool = True,
+              progress: Any = print, figures: bool = True) -> dict[str, Any]:
+    """The full wafer-stage study of paper Sec. 5, end to end.
+
+    Noisy FRF of the identification layout -> :func:`spatial_hinf.fit_modal`
+    (step I1) -> :func:`spatial_hinf.complete_shapes` (I2) -> spatial Gram and
+    factor over the wafer (eq. 6, Lemma 1) -> global preview feedforward
+    (eq. 9) and the local baseline -> closed-loop simulations on the truth ->
+    metrics, the quasi-static floor, figures and a Markdown report.
+
+    Parameters
+    ----------
+    seed : int
+        Noise seed of the FRF measurement.
+    noise : float
+        Relative FRF noise level.
+    out : path-like, optional
+        Output directory for figures, ``report.md`` and ``metrics.json``.
+    json_metrics : bool
+        Write ``metrics.json``.
+    progress : callable
+        Receives one line per stage.
+    figures : bool
+        Draw the figures (needs matplotlib).
+
+    Returns
+    -------
+    dict
+        The metrics (``global``, ``local``, ``ratio_peak_ez``, ``floor_ratio``, ...).
+    """
+    import json
+    import time as _time
+    from pathlib import Path
+
+    from .feedforward import design_global_feedforward
+    from .identification import fit_modal
+    from .shapes import complete_shapes
+
+    t0 = _time.perf_counter()
+    ws = WaferStage()
+    progress(f"1/6 measuring the FRF of the identification layout (noise {noise:g}, seed {seed})")
+    frf = ws.measure_frf(noise=noise, seed=seed)
+    progress("2/6 identifying the modal model (structured least squares, step I1)")
+    fit = fit_modal(frf, n_flex=6)
+    model = fit.model.select(inputs=range(4))
+    progress("3/6 completing the mode shapes over the stage (step I2)")
+    shapes = complete_shapes(fit.model)
+    progress("4/6 designing the global preview H-infinity feedforward (eq. 9)")
+    glob = design_global_feedforward(model, shapes, ws.wafer)
+    loc = RigidBodyFeedforward(model, glob.Ts)
+    progress("5/6 simulating both on the truth (all modes) with 100 Hz feedback")
+    ref = point_to_point(Ts=glob.Ts)
+    rho = point_of_interest(ref.t, ws.wafer_center, ws.wafer_radius)
+    fb = feedback_controller(model, ws.local_sensor_xy, glob.Ts)
+    pred = model.select(outputs=range(4))
+    sims = {name: simulate(d, ws, ref, rho, feedback=fb, predictor=pred)
+            for name, d in (("global", glob), ("local", loc))}
+    floor = physical_floor(ws, ref, rho)
+    nr = ws.truth_model().n_rigid
+    budget = {name: {f"mode_{i + 1}": float(np.max(np.abs(s.mode_contrib[:, i])))
+                     for i in range(nr, nr + 6)} for name, s in sims.items()}
+    metrics: dict[str, Any] = {
+        name: {k: s.metrics[k] for k in ("peak_ez", "rms_ez", "peak_local", "rms_wafer")}
+        for name, s in sims.items()}
+    metrics["ratio_peak_ez"] = sims["global"].metrics["peak_ez"] / sims["local"].metrics["peak_ez"]
+    metrics["ratio_rms_wafer"] = (sims["global"].metrics["rms_wafer"]
+                                  / sims["local"].metrics["rms_wafer"])
+    metrics["floor_peak_ez"] = floor["peak_ez"]
+    metrics["floor_ratio"] = floor["peak_ez"] / sims["local"].metrics["peak_ez"]
+    metrics["gamma_global"] = glob.gamma
+    metrics["dc_error_global"] = glob.dc_error
+    metrics["identification_error"] = float(fit.error)
+    metrics["error_budget_peak_m"] = budget
+    metrics["seed"], metrics["noise"] = seed, noise
+    metrics["wall_time_s"] = _time.perf_counter() - t0
+    if out is not None:
+        outdir = Path(out)
+        outdir.mkdir(parents=True, exist_ok=True)
+        progress(f"6/6 writing figures, report and metrics to {outdir}")
+        if figures:
+            _figures(outdir, ws, frf, fit, shapes, sims, floor)
+        _report(outdir / "report.md", metrics, fit, glob)
+        if json_metrics:
+            (outdir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    return metrics
+
+
+def _figures(outdir: Any, ws: WaferStage, frf: Any, fit: Any, shapes: Any,
+             sims: dict[str, SimulationResult], floor: dict[str, Any]) -> None:
+    from .plotting import COLORS, require_matplotlib
+
+    plt = require_matplotlib()
+    # Fig. 8: measured vs fitted FRF
+    H = fit.model.frf(frf.freq)
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for o, i in ((0, 0), (10, 2), (20, 5)):
+        ax.loglog(frf.freq, np.abs(frf.H[:, o, i]), color=COLORS["measured"], lw=1)
+        ax.loglog(frf.freq, np.abs(H[:, o, i]), lw=1, label=f"model y{o + 1}/u{i + 1}")
+    ax.set(xlabel="frequency [Hz]", ylabel="|H| [m/N]", title="Measured (grey) vs fitted FRF")
+    ax.legend(fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(outdir / "fig08_frf_fit.png", dpi=110)
+    plt.close(fig)
+    # Fig. 9: completed mode shapes
+    xs = np.linspace(0, ws.lx, 60)
+    ys = np.linspace(0, ws.ly, 48)
+    XX, YY = np.meshgrid(xs, ys)
+    L = shapes(np.column_stack([XX.ravel(), YY.ravel()]))
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
+    th = np.linspace(0, 2 * np.pi, 200)
+    for ax, j in zip(axs, (4, 8), strict=True):
+        cs = ax.pcolormesh(XX, YY, L[:, j].reshape(XX.shape), shading="auto", cmap="RdBu_r")
+        ax.plot(ws.wafer_center[0] + ws.wafer_radius * np.cos(th),
+                ws.wafer_center[1] + ws.wafer_radius * np.sin(th), "k--", lw=1)
+        ax.plot(*ws.ident_sensor_xy.T, "k.", ms=4)
+        ax.set(xlabel="x [m]", ylabel="y [m]", title=f"flexible mode {j - 2} (completed)",
+               aspect="equal")
+        fig.colorbar(cs, ax=ax, label="shape [-]")
+    fig.tight_layout()
+    fig.savefig(outdir / "fig09_mode_shapes.png", dpi=110)
+    plt.close(fig)
+    s0 = next(iter(sims.values()))
+    # Fig. 10: reference and point of interest
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
+    a1.plot(s0.t, s0.r * 1e3, "k")
+    a1.set_ylabel("r_z [mm]")
+    a2.plot(s0.t, s0.rho[:, 0], label="x")
+    a2.plot(s0.t, s0.rho[:, 1], label="y")
+    a2.set(xlabel="time [s]", ylabel="rho [m]")
+    a2.legend()
+    fig.tight_layout()
+    fig.savefig(outdir / "fig10_reference.png", dpi=110)
+    plt.close(fig)
+    # Fig. 11: local errors; Fig. 12: e_z
+    fig, axs = plt.subplots(2, 2, sharex=True, figsize=(10, 5.5))
+    for k, ax in enumerate(axs.ravel()):
+        for name, s in sims.items():
+            ax.plot(s.t, s.e_local[:, k] * 1e9, color=COLORS[name], lw=1, label=name)
+        ax.set(ylabel=f"e at y{k + 1} [nm]")
+        ax.grid(alpha=0.3)
+    axs[0, 0].legend()
+    for ax in axs[1]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle("Errors at the local sensors (paper Fig. 11)")
+    fig.tight_layout()
+    fig.savefig(outdir / "fig11_local_errors.png", dpi=110)
+    plt.close(fig)
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(8, 5.5))
+    for name, s in sims.items():
+        a1.plot(s.t, s.e_z * 1e9, color=COLORS[name], lw=1, label=name)
+        a2.plot(s.t, s.rms_wafer * 1e9, color=COLORS[name], lw=1, label=name)
+    a1.plot(s0.t, floor["e_z"] * 1e9, "k:", lw=1, label="quasi-static floor")
+    a1.set(ylabel="e_z(rho(t)) [nm]", title="Error at the point of interest (paper Fig. 12)")
+    a2.set(xlabel="time [s]", ylabel="wafer RMS error [nm]")
+    a1.legend(fontsize=8)
+    a2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(outdir / "fig12_ez.png", dpi=110)
+    plt.close(fig)
+
+
+def _report(path: Any, metrics: dict[str, Any], fit: Any, glob: FeedforwardDesign) -> None:
+    g, lo = metrics["global"], metrics["local"]
+    lines = [
+        "# Wafer-stage study (de Rozario et al., IFAC 2017, Sec. 5)", "",
+        f"Noise {metrics['noise']:g}, seed {metrics['seed']}; identification relative FRF "
+        f"error {metrics['identification_error']:.4f}.",
+        f"Global design: gamma = {glob.gamma:.6g} (certified), DC error {glob.dc_error:.2e}, "
+        f"method {glob.method}, tau = {glob.tau}.", "",
+        "| metric [m] | global | local | global/local |", "|---|---|---|---|",
+    ]
+    for k in ("peak_ez", "rms_ez", "peak_local", "rms_wafer"):
+        lines.append(f"| {k} | {g[k]:.3e} | {lo[k]:.3e} | {g[k] / lo[k]:.3f} |")
+    lines += ["", f"Peak e_z ratio global/local: **{metrics['ratio_peak_ez']:.3f}**; "
+              f"physical floor ratio: **{metrics['floor_ratio']:.3f}** "
+              f"(achieved / floor = {metrics['ratio_peak_ez'] / metrics['floor_ratio']:.2f}).",
+              "", "Error budget (peak contribution of each flexible mode along rho(t), m):", "",
+              "| mode | global | local |", "|---|---|---|"]
+    for k in metrics["error_budget_peak_m"]["global"]:
+        lines.append(f"| {k} | {metrics['error_budget_peak_m']['global'][k]:.3e} | "
+                     f"{metrics['error_budget_peak_m']['local'][k]:.3e} |")
+    lines += ["", "The local baseline is the classical rigid-body (mass) feedforward; see the "
+              "issue notes for the local H-infinity design status."]
+    path.write_text("\n".join(lines) + "\n")
