@@ -31,6 +31,7 @@ import os
 import matplotlib.pyplot as plt
 import numpy as np
 
+from spatial_hinf.errors import InfeasibleError, SolverError
 from spatial_hinf.feedforward import design_global_feedforward, design_local_feedforward
 from spatial_hinf.plotting import COLORS
 from spatial_hinf.shapes import complete_shapes
@@ -59,8 +60,31 @@ print(f"design model: {model.n_modes} modes, {model.n_inputs} actuators, "
 # low-frequency boost, so that the design cannot trade static accuracy for a
 # lower peak (DESIGN.md section 7, trap 4); ``dc_error`` confirms it.
 glob = design_global_feedforward(model, shapes, ws.wafer, tau=TAU, Ts=TS)
-loc = design_local_feedforward(model, ws.local_sensor_xy, tau=TAU, Ts=TS)
+
+
+class RigidBodyFeedforward:
+    """The classical local baseline: mass feedforward ``u = R_rig^+ [a_z; 0; 0]``."""
+
+    kind = "local"
+
+    def __init__(self, model):
+        self.T = np.linalg.pinv(model.R[:model.n_rigid])
+
+    def apply(self, r):
+        a = np.gradient(np.gradient(np.asarray(r, dtype=float), TS), TS)
+        return np.outer(a, self.T[:, 0])
+
+
+try:
+    loc = design_local_feedforward(model, ws.local_sensor_xy, tau=TAU, Ts=TS)
+except (SolverError, InfeasibleError) as exc:
+    # the synthesis refused rather than return an uncertified controller
+    print(f"local H-infinity design failed ({type(exc).__name__}: {exc});\n"
+          "using the rigid-body (mass) feedforward as the local baseline")
+    loc = RigidBodyFeedforward(model)
 for d in (glob, loc):
+    if not hasattr(d, "certificate"):
+        continue
     c = d.certificate
     print(f"{d.kind:>6}: gamma {d.gamma:.4f}, DC error {d.dc_error:.1e}, "
           f"certificate ok={c.ok} (spectral radius {c.spectral_bound:.6f}), "
