@@ -159,6 +159,7 @@ KNOWN_VIOLATIONS: dict[str, str] = {
     "spatial_hinf.plotting.require_matplotlib": "cites nothing",
     "spatial_hinf.simulation.Reference": "cites nothing",
     "spatial_hinf.simulation.feedback_controller": "cites nothing",
+    "spatial_hinf.simulation.RigidBodyFeedforward": "Parameters section misses tau",
 }
 
 

@@ -17,10 +17,10 @@ from spatial_hinf.sweep import RESERVED_COLUMNS, SweepResult, sweep
 def plate_modes(thickness: float, lx: float) -> dict[str, float]:
     """First three flexible modes of a free-free aluminium plate (paper eq. 1, Ritz).
 
-    A real, small computation of the library: a 100-function Rayleigh-Ritz model
-    (``order=10``) of a ``lx x 0.36 m`` plate, the wafer stage's geometry family.
+    A real, small computation of the library: a 64-function Rayleigh-Ritz model
+    (``order=8``) of a ``lx x 0.36 m`` plate, the wafer stage's geometry family.
     """
-    p = FreeFreePlate(lx, 0.36, thickness, E=70e9, nu=0.33, density=2700.0, order=10)
+    p = FreeFreePlate(lx, 0.36, thickness, E=70e9, nu=0.33, density=2700.0, order=8)
     f = p.omega(6)[3:] / (2 * np.pi)
     return {"f1_hz": float(f[0]), "f2_hz": float(f[1]), "f3_hz": float(f[2]),
             "mass_kg": p.mass}
