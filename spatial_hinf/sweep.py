@@ -136,6 +136,13 @@ def _failure(exc: BaseException, where: str) -> dict[str, Any]:
             "traceback": tb, "wall_time": float("nan")}
 
 
+def _is_dask(executor: Any) -> bool:
+    """A ``distributed.Client`` or its ``ClientExecutor`` (their submit accepts ``pure``)."""
+    mod = type(executor).__module__ or ""
+    return mod.split(".")[0] == "distributed" and type(executor).__name__ in (
+        "Client", "ClientExecutor")
+
+
 def _executor_name(executor: Any) -> str:
     if executor is None:
         return "in-process"
@@ -285,8 +292,9 @@ def sweep(design_fn: Callable[..., Any], grid: Any, *,
         futures with ``.result()`` works: a
         :class:`~concurrent.futures.ThreadPoolExecutor` or
         :class:`~concurrent.futures.ProcessPoolExecutor`, a
-        ``dask.distributed.Client`` or its ``get_executor()``. The executor is
-        not shut down.
+        ``dask.distributed.Client`` or its ``get_executor()`` (submitted with
+        ``pure=False``: equal points are still evaluated separately). The
+        executor is not shut down.
 
     Returns
     -------
@@ -328,9 +336,12 @@ def sweep(design_fn: Callable[..., Any], grid: Any, *,
         outs = [_run_point(design_fn, p) for p in points]
     else:
         futures: list[Any] = []
+        # dask would merge identical (function, arguments) into one task by default
+        # ("pure"); every grid point is its own evaluation here
+        extra = {"pure": False} if _is_dask(executor) else {}
         for p in points:
             try:
-                futures.append(executor.submit(_run_point, design_fn, p))
+                futures.append(executor.submit(_run_point, design_fn, p, **extra))
             except Exception as exc:  # noqa: BLE001 - a point the executor refused is recorded
                 futures.append(_failure(exc, "executor.submit failed"))
         for fut in futures:
