@@ -19,14 +19,52 @@ from .errors import (
     SolverError,
     SpatialHinfError,
 )
+from .feedforward import (
+    FeedforwardDesign,
+    default_reference_weight,
+    design_global_feedforward,
+    design_local_feedforward,
+    load_design,
+)
+from .identification import ModalFit, fit_modal
 from .modal import FrequencyResponse, ModalModel
+from .plant import GeneralizedPlant, lowpass2, preview_plant, reference_weight
 from .plate import FreeFreePlate
+from .shapes import ModeShapes, complete_shapes
+from .spatial import Disc, Polygon, Rectangle, spatial_factor, spatial_gram, spatial_norm
+from .sweep import SweepResult, sweep
+from .synthesis import HinfResult, check_assumptions, hinf_norm, hinfsyn
 from .wafer_stage import WaferStage
 
 __version__ = "0.1.0"
 
 __all__ = [
     "CertificateError",
+    "Disc",
+    "FeedforwardDesign",
+    "GeneralizedPlant",
+    "HinfResult",
+    "ModalFit",
+    "ModeShapes",
+    "Polygon",
+    "Rectangle",
+    "SweepResult",
+    "check_assumptions",
+    "complete_shapes",
+    "default_reference_weight",
+    "design_global_feedforward",
+    "design_local_feedforward",
+    "fit_modal",
+    "hinf_norm",
+    "hinfsyn",
+    "load_design",
+    "lowpass2",
+    "preview_plant",
+    "reference_weight",
+    "spatial_factor",
+    "spatial_gram",
+    "spatial_norm",
+    "sweep",
     "FreeFreePlate",
     "FrequencyResponse",
     "InfeasibleError",
