@@ -413,6 +413,9 @@ class RigidBodyFeedforward:
         Design model (its rigid-body input rows).
     Ts : float
         Sample time.
+    tau : int
+        Preview in samples the move needs (the second difference looks one
+        sample ahead).
     """
 
     model: ModalModel
