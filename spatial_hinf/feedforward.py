@@ -438,7 +438,12 @@ def _certify(plant: GeneralizedPlant, Q: control.StateSpace, M: control.StateSpa
     cl = plant.lft(Q)
     rho = _spectral_radius(np.asarray(cl.A))
     stable = rho < 1.0
-    norm = hinf_norm(cl) if stable else np.inf
+    # F_l(P, Q) carries Q's copy of the plant: the copy's error dynamics are
+    # uncontrollable from w, and near z = 1 (slow weight poles) evaluating the
+    # non-minimal realisation loses all accuracy to pole/zero cancellation. The
+    # norm is therefore recomputed on a Kalman-minimal realisation (computed
+    # here, independently of the solver); stability is checked on the full loop.
+    norm = hinf_norm(control.minreal(cl, tol=1e-9, verbose=False)) if stable else np.inf
     cert = Certificate(rho, bool(stable), float(norm), float(claimed), float(tol), None)
     if not cert.ok:
         raise CertificateError(f"closed loop failed verification: stable={stable}, "
