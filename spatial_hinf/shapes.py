@@ -19,6 +19,12 @@ Two regressions are offered, as in the paper:
     ``I - A = p Q2 U (diag(e) + p I)^{-1} U^T Q2^T``, so that
     ``GCV(p) = n ||(I - A) f||^2 / tr(I - A)^2`` is a cheap scalar function,
     minimised over a log-spaced grid and refined by a bounded scalar search.
+    GCV has a known failure mode: with small probability it picks
+    (near-)interpolation of noisy data (measured here: 1-3 % of random
+    80-point layouts at 10 % noise). ``smoothing="rgcv"`` uses robust GCV
+    (Lukas 2006), ``(gamma + (1 - gamma) tr(A^2)/n) GCV(p)`` with
+    ``gamma = 0.1``, which penalises the interpolating end and removed those
+    failures in the same experiment.
 ``"beam"``
     Least squares on products ``X_m(x) Y_n(y)`` of free-free Euler-Bernoulli
     beam functions on the bounding box of ``domain`` (``X_0 = 1``, ``X_1``
@@ -44,6 +50,8 @@ References
 G. Wahba and J. Wendelberger, "Some new mathematical methods for variational
 objective analysis using splines and cross validation", Monthly Weather Review
 108 (1980) 1122-1143.
+M. A. Lukas, "Robust generalized cross-validation for choosing the
+regularization parameter", Inverse Problems 22 (2006) 1883-1902.
 S. Rippa, "An algorithm for selecting a good value for the parameter c in
 radial basis function interpolation", Adv. Comput. Math. 11 (1999) 193-210
 (leave-one-out residuals ``c_i / (M^-1)_ii``).
@@ -69,6 +77,7 @@ __all__ = ["ModeShapes", "ShapeFit", "complete_shapes", "beam_function", "beam_r
 _METHODS = ("tps", "beam", "best")
 _GCV_GRID = 121          # log-spaced grid points of the GCV search
 _GCV_SPAN = (1e-12, 1e3)  # p = n lambda relative to the largest kernel eigenvalue
+_RGCV_GAMMA = 0.1        # robustness parameter of robust GCV (Lukas 2006)
 _MAX_BEAM_1D = 12        # beam functions per direction considered
 _CV_RESERVE = 6          # CV search keeps >= n_s / 6 residual degrees of freedom
 
@@ -198,7 +207,9 @@ class ShapeFit:
     edf : float
         Effective degrees of freedom, the trace of the hat (influence) matrix.
     gcv : float or None
-        GCV score ``n ||(I - A) f||^2 / tr(I - A)^2`` of the TPS fit.
+        GCV score ``n ||(I - A) f||^2 / tr(I - A)^2`` of the TPS fit (the plain
+        score, also when ``smoothing="rgcv"`` chose ``lambda``; ``None`` at
+        ``lambda = 0``).
     cv_error : float
         Relative leave-one-out error ``rms(loo residual) / rms(f)`` of the chosen fit.
     cv_tps, cv_beam : float
@@ -415,15 +426,21 @@ def _tps_fit(u: np.ndarray, F: np.ndarray, smoothing: Any) -> _Fit:
         tr = g.sum()
         return n * float(((g * z) ** 2).sum()) / tr ** 2
 
+    def crit(p: float, z: np.ndarray) -> float:
+        if smoothing == "gcv":
+            return gcv(p, z)
+        mu = (3.0 + float(((e / (e + p)) ** 2).sum())) / n  # tr(A^2) / n
+        return (_RGCV_GAMMA + (1.0 - _RGCV_GAMMA) * mu) * gcv(p, z)
+
     ps = np.empty(k)
-    if smoothing == "gcv":
+    if smoothing in ("gcv", "rgcv"):
         grid = e[-1] * np.logspace(np.log10(_GCV_SPAN[0]), np.log10(_GCV_SPAN[1]), _GCV_GRID)
         lgrid = np.log(grid)
         for j in range(k):
-            vals = np.array([gcv(p, Z[:, j]) for p in grid])
+            vals = np.array([crit(p, Z[:, j]) for p in grid])
             i = int(np.argmin(vals))
             lo, hi = lgrid[max(i - 1, 0)], lgrid[min(i + 1, _GCV_GRID - 1)]
-            res = minimize_scalar(lambda t, z=Z[:, j]: gcv(np.exp(t), z), bounds=(lo, hi),
+            res = minimize_scalar(lambda t, z=Z[:, j]: crit(np.exp(t), z), bounds=(lo, hi),
                                   method="bounded", options={"xatol": 1e-6, "maxiter": 200})
             ps[j] = np.exp(res.x) if res.fun <= vals[i] else grid[i]
     else:
@@ -506,9 +523,11 @@ def complete_shapes(model: Any, *, method: str = "best", smoothing: str | float 
     method : {"best", "tps", "beam"}
         Regression for the flexible modes (see the module docstring);
         ``"best"`` fits both and keeps, per mode, the smaller leave-one-out error.
-    smoothing : "gcv" or float
+    smoothing : "gcv", "rgcv" or float
         TPS smoothing ``lambda`` (normalised coordinates): ``"gcv"`` chooses it per
-        mode by generalised cross-validation, a float fixes it, ``0`` interpolates.
+        mode by generalised cross-validation (Wahba & Wendelberger 1980),
+        ``"rgcv"`` by robust GCV (Lukas 2006, safer against interpolating noisy
+        data), a float fixes it, ``0`` interpolates.
     n_basis : int, optional
         Number of beam products (ordered by wavenumber); default: chosen per mode
         by leave-one-out cross-validation over ``3 .. n_s - 1``.
@@ -558,9 +577,9 @@ def complete_shapes(model: Any, *, method: str = "best", smoothing: str | float 
     """
     if method not in _METHODS:
         raise fail("method", "one of " + ", ".join(repr(m) for m in _METHODS), repr(method))
-    if not (isinstance(smoothing, str) and smoothing == "gcv"):
+    if not (isinstance(smoothing, str) and smoothing in ("gcv", "rgcv")):
         if isinstance(smoothing, str):
-            raise fail("smoothing", "'gcv' or a non-negative float", repr(smoothing))
+            raise fail("smoothing", "'gcv', 'rgcv' or a non-negative float", repr(smoothing))
         check_positive("smoothing", smoothing, strict=False)
     xy_raw = getattr(model, "sensor_xy", None)
     if xy_raw is None:

@@ -169,13 +169,15 @@ def test_tps_reproduces_affine_exactly(ws, plate, smoothing):
     np.testing.assert_allclose(S(q)[:, 0], affine(q), rtol=0, atol=1e-12)
 
 
-def test_gcv_lambda_grows_with_noise_sweep():
+@pytest.mark.parametrize("criterion", ["gcv", "rgcv"])
+def test_gcv_lambda_grows_with_noise_sweep(criterion):
     xy = _scattered(120, 11)
     f0 = _smooth(xy)
     eps = np.random.default_rng(12).standard_normal(xy.shape[0])
     lams, edfs = [], []
     for sigma in (1e-4, 1e-3, 1e-2, 1e-1):
-        S = complete_shapes(scalar_model(xy, f0 + sigma * eps), method="tps")
+        S = complete_shapes(scalar_model(xy, f0 + sigma * eps), method="tps",
+                            smoothing=criterion)
         lams.append(S.report[0].lam)
         edfs.append(S.report[0].edf)
     assert np.all(np.diff(lams) > 0), lams
@@ -184,14 +186,31 @@ def test_gcv_lambda_grows_with_noise_sweep():
 
 @settings(max_examples=15, deadline=None, database=None)
 @given(seed=st.integers(0, 2 ** 31 - 1))
-def test_gcv_lambda_grows_with_noise_property(seed):
+def test_rgcv_lambda_grows_with_noise_property(seed):
+    # robust GCV: lambda grows with the noise on any random layout. Plain GCV
+    # fails this for 1-3 % of layouts (it then interpolates the noisy data, a known
+    # GCV failure mode), so the property is asserted for "rgcv" only.
     rng = np.random.default_rng(seed)
     xy = rng.uniform([0, 0], [0.46, 0.36], (80, 2))
     f0 = _smooth(xy)
     eps = rng.standard_normal(xy.shape[0])
-    lo = complete_shapes(scalar_model(xy, f0 + 1e-4 * eps), method="tps").report[0].lam
-    hi = complete_shapes(scalar_model(xy, f0 + 1e-1 * eps), method="tps").report[0].lam
+    lo, hi = (complete_shapes(scalar_model(xy, f0 + s * eps), method="tps",
+                              smoothing="rgcv").report[0].lam for s in (1e-4, 1e-1))
     assert hi > lo
+
+
+def test_gcv_lambda_grows_with_noise_seeded_layouts():
+    # plain GCV on 20 seeded random layouts: lambda grows with the noise on (almost)
+    # every layout; measured: 1 failure (seed 5) in seeds 0-19, 10 in seeds 0-299
+    fails = 0
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        xy = rng.uniform([0, 0], [0.46, 0.36], (80, 2))
+        f0, eps = _smooth(xy), rng.standard_normal(80)
+        lo, hi = (complete_shapes(scalar_model(xy, f0 + s * eps), method="tps").report[0].lam
+                  for s in (1e-4, 1e-1))
+        fails += not hi > lo
+    assert fails <= 1
 
 
 def test_gcv_score_is_minimal():
@@ -268,7 +287,7 @@ def test_bad_model_and_options(ws, plate, model):
         complete_shapes(no_xy)
     with pytest.raises(InputError, match=r"method: expected one of 'tps', 'beam', 'best'"):
         complete_shapes(model, method="kriging")
-    with pytest.raises(InputError, match=r"smoothing: expected 'gcv' or a non-negative"):
+    with pytest.raises(InputError, match=r"smoothing: expected 'gcv', 'rgcv' or a non-neg"):
         complete_shapes(model, smoothing="aic")
     with pytest.raises(InputError, match=r"smoothing: expected a finite non-negative"):
         complete_shapes(model, smoothing=-1.0)
