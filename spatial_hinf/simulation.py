@@ -551,8 +551,9 @@ def _figures(outdir: Any, ws: WaferStage, frf: Any, fit: Any, shapes: Any,
     fig.savefig(outdir / "fig08_frf_fit.png", dpi=110)
     plt.close(fig)
     # Fig. 9: completed mode shapes
-    xs = np.linspace(0, ws.lx, 60)
-    ys = np.linspace(0, ws.ly, 48)
+    lo, hi = ws.ident_sensor_xy.min(axis=0), ws.ident_sensor_xy.max(axis=0)
+    xs = np.linspace(lo[0], hi[0], 60)  # the completed shapes live on the sensors' hull
+    ys = np.linspace(lo[1], hi[1], 48)
     XX, YY = np.meshgrid(xs, ys)
     L = shapes(np.column_stack([XX.ravel(), YY.ravel()]))
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
