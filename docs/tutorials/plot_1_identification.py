@@ -119,7 +119,7 @@ for o, i in channels:
     fig.axes[0].loglog(frf.freq, np.abs(H_model[:, o, i]), "--", lw=1.2,
                        color=COLORS["model"])
 fig.axes[0].plot([], [], "--", color=COLORS["model"], label="model (no residual)")
-fig.axes[0].legend(loc="lower left", fontsize=8)
+_ = fig.axes[0].legend(loc="lower left", fontsize=8)
 
 # %%
 # What the errors tell you

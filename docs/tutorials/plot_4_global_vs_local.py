@@ -204,4 +204,4 @@ for ax, kind in zip(axes, ("local", "global"), strict=True):
     ax.set_title(f"{kind}: max_t |e(rho, t)|")
     ax.set_xlabel("x [m]")
 axes[0].set_ylabel("y [m]")
-fig.colorbar(im, ax=axes, label="nm")
+_ = fig.colorbar(im, ax=axes, label="nm")
