@@ -72,7 +72,9 @@ def test_thread_pool_matches(reference):
     np.testing.assert_allclose(_values(res), _values(reference), rtol=1e-12)
 
 
-@pytest.mark.slow  # known: worker results differ by ~4e-5 relative, see issue 8 notes
+@pytest.mark.slow  # known: worker results differed by ~4e-5 relative once (issue 8 notes);
+# not reproduced since (bitwise equal, any BLAS thread count); the test now first checks
+# that the workers import the same spatial_hinf as this process
 def test_dask_local_cluster_matches(reference):
     distributed = pytest.importorskip("distributed")
     cloudpickle = pytest.importorskip("cloudpickle")
@@ -82,6 +84,12 @@ def test_dask_local_cluster_matches(reference):
         with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                       dashboard_address=None, silence_logs=40) as cluster, \
                 distributed.Client(cluster) as client:
+            # the workers must run the same code as this process (a worker that imports
+            # another copy of spatial_hinf gives silently different numbers)
+            where = client.run(_package_file)
+            assert set(where.values()) == {_package_file()}, (
+                f"dask workers import spatial_hinf from {sorted(set(where.values()))}, "
+                f"this process from {_package_file()}")
             grid = [dict(p) for p in _points(GRID)]
             grid.insert(17, {"thickness": -0.01, "lx": 0.46})  # one bad point
             res_client = sweep(plate_modes, grid, executor=client)
@@ -97,6 +105,12 @@ def test_dask_local_cluster_matches(reference):
     np.testing.assert_allclose(_values(good), _values(reference), rtol=1e-12)
     assert res_exec.ok
     np.testing.assert_allclose(_values(res_exec), _values(reference), rtol=1e-12)
+
+
+def _package_file() -> str:
+    import spatial_hinf
+
+    return str(spatial_hinf.__file__)
 
 
 def _points(grid):
