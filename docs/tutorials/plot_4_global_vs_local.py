@@ -35,13 +35,20 @@ from spatial_hinf.errors import InfeasibleError, SolverError
 from spatial_hinf.feedforward import design_global_feedforward, design_local_feedforward
 from spatial_hinf.plotting import COLORS
 from spatial_hinf.shapes import complete_shapes
+from spatial_hinf.simulation import (
+    RigidBodyFeedforward,
+    feedback_controller,
+    physical_floor,
+    point_of_interest,
+    point_to_point,
+    simulate,
+)
 from spatial_hinf.spatial import Rectangle
 from spatial_hinf.wafer_stage import WaferStage
 
 FAST = os.environ.get("SPATIAL_HINF_FAST", "") not in ("", "0")
 TS, TAU = 1e-4, 5
-T_END = 0.03 if FAST else 0.06         # simulated time [s]
-N_TRUTH_FLEX = 12 if FAST else 24       # flexible modes of the truth used in the simulation
+DURATION = 0.08 if FAST else 0.3      # simulated time [s]
 
 ws = WaferStage()
 model = ws.truth_model(actuator_xy=ws.local_actuator_xy, n_modes=9)
@@ -62,26 +69,13 @@ print(f"design model: {model.n_modes} modes, {model.n_inputs} actuators, "
 glob = design_global_feedforward(model, shapes, ws.wafer, tau=TAU, Ts=TS)
 
 
-class RigidBodyFeedforward:
-    """The classical local baseline: mass feedforward ``u = R_rig^+ [a_z; 0; 0]``."""
-
-    kind = "local"
-
-    def __init__(self, model):
-        self.T = np.linalg.pinv(model.R[:model.n_rigid])
-
-    def apply(self, r):
-        a = np.gradient(np.gradient(np.asarray(r, dtype=float), TS), TS)
-        return np.outer(a, self.T[:, 0])
-
-
 try:
     loc = design_local_feedforward(model, ws.local_sensor_xy, tau=TAU, Ts=TS)
 except (SolverError, InfeasibleError) as exc:
     # the synthesis refused rather than return an uncertified controller
     print(f"local H-infinity design failed ({type(exc).__name__}: {exc});\n"
           "using the rigid-body (mass) feedforward as the local baseline")
-    loc = RigidBodyFeedforward(model)
+    loc = RigidBodyFeedforward(model, TS)
 for d in (glob, loc):
     if not hasattr(d, "certificate"):
         continue
@@ -91,117 +85,99 @@ for d in (glob, loc):
           f"{d.K.nstates} controller states, {d.wall_time:.1f} s")
 
 # %%
-# The move and the point of interest
-# ----------------------------------
-# A 1 mm fourth-order point-to-point move in z in 15 ms (a polynomial with
-# continuous snap), and a point of interest that sweeps over the wafer's
-# diameter along x every 20 ms.
-t = np.arange(int(round(T_END / TS))) * TS
-T_MOVE = 0.015
-s = np.clip(t / T_MOVE, 0.0, 1.0)
-r_z = 1e-3 * (35 * s ** 4 - 84 * s ** 5 + 70 * s ** 6 - 20 * s ** 7)
-xc, yc = ws.wafer_center
-rho_t = np.column_stack([xc + 0.9 * ws.wafer_radius * np.sin(2 * np.pi * t / 0.02),
-                         np.full_like(t, yc)])
+# The move, the point of interest and the feedback
+# ------------------------------------------------
+# A 1 mm fourth-order (snap-limited) point-to-point move in z
+# (:func:`~spatial_hinf.simulation.point_to_point`, paper Fig. 10), and a point
+# of interest that sweeps back and forth over the wafer
+# (:func:`~spatial_hinf.simulation.point_of_interest`). As in the paper, a
+# stabilising feedback of about 100 Hz bandwidth acts on the four local sensors;
+# it acts on the error with respect to the model-predicted sensor outputs, so it
+# leaves the feedforward alone and only counteracts drift.
+ref = point_to_point(stroke=1e-3, Ts=TS, duration=DURATION)
+rho = point_of_interest(ref.t, ws.wafer_center, ws.wafer_radius, wafer=ws.wafer)
+fb = feedback_controller(model, ws.local_sensor_xy, TS)
+predictor = model.select(outputs=range(4))      # the 4 local sensors come first
 
-# %%
-# Simulation on the truth
-# -----------------------
-# The forces of each design drive the truth (ZOH at 10 kHz, modal outputs), and
-# the surface is evaluated with the truth's own mode shapes:
-# :math:`z(\rho, t) = \mathcal{L}_{\mathrm{truth}}(\rho)\, \eta(t)`. No feedback
-# is closed here: this isolates what the feedforward does (DESIGN.md section 9
-# discusses the physical floor no LTI feedforward can beat).
-truth = ws.truth_model(sensor_xy=ws.local_sensor_xy, actuator_xy=ws.local_actuator_xy,
-                       n_modes=3 + N_TRUTH_FLEX)
-G = truth.discretize(TS, outputs="modal")
-Ad, Bd = np.asarray(G.A), np.asarray(G.B)
-n_m = truth.n_modes
-
-
-def simulate(design):
-    """Modal trajectory eta(t) of the truth under the design's feedforward forces."""
-    u = design.apply(r_z)
-    x = np.zeros(Ad.shape[0])
-    eta = np.empty((t.size, n_m))
-    for k in range(t.size):
-        eta[k] = x[:n_m]
-        x = Ad @ x + Bd @ u[k]
-    return eta, u
-
-
-L_poi = ws.truth_shapes(rho_t, n_m)                      # L(rho(t)) for every sample
-L_sens = ws.truth_shapes(ws.local_sensor_xy, n_m)
-runs = {}
-for d in (glob, loc):
-    eta, u = simulate(d)
-    e_z = r_z - np.einsum("km,km->k", L_poi, eta)
-    e_sensors = r_z[:, None] - eta @ L_sens.T
-    runs[d.kind] = {"e_z": e_z, "e_sensors": e_sensors, "u": u}
-    print(f"{d.kind:>6}: peak |e_z| on the wafer {1e9 * abs(e_z).max():8.2f} nm, "
-          f"peak sensor error {1e9 * abs(e_sensors).max():8.2f} nm")
-ratio = abs(runs["global"]["e_z"]).max() / abs(runs["local"]["e_z"]).max()
-print(f"global / local peak e_z: {ratio:.3f}")
-
-# %%
-# Errors at the local sensors (cf. paper Fig. 11): the local design is at its
-# best here -- this is what it optimises.
-fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
-axes[0].plot(1e3 * t, 1e3 * r_z, color="k", lw=1)
-axes[0].set_ylabel(r"$r_z$ [mm]")
-axes[0].set_title("reference and errors at the four local sensors")
-for kind in ("local", "global"):
-    e = runs[kind]["e_sensors"]
-    for j in range(e.shape[1]):
-        axes[1].plot(1e3 * t, 1e9 * e[:, j], color=COLORS[kind], lw=0.8,
-                     label=kind if j == 0 else None)
-axes[1].set_ylabel("sensor error [nm]")
-axes[1].set_xlabel("time [ms]")
-axes[1].legend(fontsize=8)
-for ax in axes:
+fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(8, 4.5))
+ax1.plot(1e3 * ref.t, 1e3 * ref.r, "k")
+ax1.set_ylabel(r"$r_z$ [mm]")
+ax1.set_title("reference and point of interest (cf. paper Fig. 10)")
+ax2.plot(1e3 * ref.t, 1e3 * (rho[:, 0] - ws.wafer_center[0]), label="x - x_c")
+ax2.plot(1e3 * ref.t, 1e3 * (rho[:, 1] - ws.wafer_center[1]), label="y - y_c")
+ax2.set_ylabel(r"$\rho(t)$ [mm]")
+ax2.set_xlabel("time [ms]")
+ax2.legend(fontsize=8)
+for ax in (ax1, ax2):
     ax.grid(True, alpha=0.3)
 fig.tight_layout()
 
 # %%
-# The error at the moving point of interest (cf. paper Fig. 12): here the
-# global design wins, because it never assumed where :math:`\rho(t)` would be.
-fig, ax = plt.subplots(figsize=(8, 3.6))
-for kind in ("local", "global"):
-    ax.plot(1e3 * t, 1e9 * runs[kind]["e_z"], color=COLORS[kind], lw=1.2,
-            label=f"{kind}: peak {1e9 * abs(runs[kind]['e_z']).max():.1f} nm")
-ax.set_xlabel("time [ms]")
-ax.set_ylabel(r"$e_z(\rho(t), t)$ [nm]")
-ax.set_title(f"error at the point of interest (global / local = {ratio:.2f})")
-ax.grid(True, alpha=0.3)
-ax.legend(fontsize=8)
+# Simulation on the truth
+# -----------------------
+# :func:`~spatial_hinf.simulation.simulate` runs the truth -- all 27 modes of the
+# plate, not the 9 of the design model -- at 10 kHz and evaluates the surface
+# with the truth's own mode shapes,
+# :math:`e_z(t) = r_z(t) - \mathcal{L}_{\mathrm{truth}}(\rho(t))\,\eta(t)`.
+# :func:`~spatial_hinf.simulation.physical_floor` is the quasi-static bound no
+# LTI feedforward can beat with these four corner actuators (DESIGN.md
+# section 9): while the stage accelerates, the plate must bend.
+sims = {kind: simulate(d, ws, ref, rho, feedback=fb, predictor=predictor)
+        for kind, d in (("global", glob), ("local", loc))}
+floor = physical_floor(ws, ref, rho)
+for kind, sim in sims.items():
+    m = sim.metrics
+    print(f"{kind:>6}: peak e_z {1e9 * m['peak_ez']:8.2f} nm, RMS e_z {1e9 * m['rms_ez']:7.2f} nm, "
+          f"peak local-sensor error {1e9 * m['peak_local']:8.2f} nm, "
+          f"wafer RMS {1e9 * m['rms_wafer']:7.2f} nm")
+ratio = sims["global"].metrics["peak_ez"] / sims["local"].metrics["peak_ez"]
+floor_ratio = floor["peak_ez"] / sims["local"].metrics["peak_ez"]
+print(f"global / local peak e_z: {ratio:.3f}   (physical floor / local: {floor_ratio:.3f})")
+
+# %%
+# Errors at the local sensors (cf. paper Fig. 11): this is what the local
+# design optimises, and where it looks best.
+fig, axes = plt.subplots(2, 2, sharex=True, sharey=True, figsize=(9, 5))
+for k, ax in enumerate(axes.ravel()):
+    for kind in ("local", "global"):
+        ax.plot(1e3 * ref.t, 1e9 * sims[kind].e_local[:, k], color=COLORS[kind], lw=0.9,
+                label=kind)
+    ax.set_title(f"sensor y{k + 1}", fontsize=9)
+    ax.grid(True, alpha=0.3)
+for ax in axes[1]:
+    ax.set_xlabel("time [ms]")
+for ax in axes[:, 0]:
+    ax.set_ylabel("error [nm]")
+axes[0, 0].legend(fontsize=8)
 fig.tight_layout()
 
 # %%
-# Where on the wafer?
-# -------------------
-# The peak error over time at every point of the wafer, for both designs. The
-# local design is accurate near the corners (outside the wafer) and bends in
-# between; the global design spreads its error evenly over the disc.
-n_grid = 21 if FAST else 51
-gx = np.linspace(xc - ws.wafer_radius, xc + ws.wafer_radius, n_grid)
-gy = np.linspace(yc - ws.wafer_radius, yc + ws.wafer_radius, n_grid)
-XX, YY = np.meshgrid(gx, gy, indexing="xy")
-pts = np.column_stack([XX.ravel(), YY.ravel()])
-inside = ws.wafer.contains(pts)
-L_grid = ws.truth_shapes(pts[inside], n_m)
-fig, axes = plt.subplots(1, 2, figsize=(9, 3.8), sharey=True)
-peaks = {}
+# The error at the moving point of interest (cf. paper Fig. 12) and the RMS
+# error over the whole wafer: here the global design wins, because it never
+# assumed where :math:`\rho(t)` would be. The dotted line is the physical floor.
+fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(8, 5.5))
 for kind in ("local", "global"):
-    eta, _ = simulate(glob if kind == "global" else loc)
-    err = np.abs(r_z[:, None] - eta @ L_grid.T).max(axis=0)
-    peaks[kind] = np.full(pts.shape[0], np.nan)
-    peaks[kind][inside] = 1e9 * err
-vmax = max(np.nanmax(p) for p in peaks.values())
-for ax, kind in zip(axes, ("local", "global"), strict=True):
-    im = ax.pcolormesh(gx, gy, peaks[kind].reshape(XX.shape), vmin=0, vmax=vmax,
-                       cmap="magma", shading="auto")
-    ax.set_aspect("equal")
-    ax.set_title(f"{kind}: max_t |e(rho, t)|")
-    ax.set_xlabel("x [m]")
-axes[0].set_ylabel("y [m]")
-_ = fig.colorbar(im, ax=axes, label="nm")
+    sim = sims[kind]
+    ax1.plot(1e3 * ref.t, 1e9 * sim.e_z, color=COLORS[kind], lw=1.1,
+             label=f"{kind}: peak {1e9 * sim.metrics['peak_ez']:.1f} nm")
+    ax2.plot(1e3 * ref.t, 1e9 * sim.rms_wafer, color=COLORS[kind], lw=1.1, label=kind)
+ax1.plot(1e3 * ref.t, 1e9 * floor["e_z"], "k:", lw=1, label="quasi-static floor")
+ax1.set_ylabel(r"$e_z(\rho(t), t)$ [nm]")
+ax1.set_title(f"error at the point of interest (global / local = {ratio:.2f})")
+ax2.set_ylabel("wafer RMS error [nm]")
+ax2.set_xlabel("time [ms]")
+for ax in (ax1, ax2):
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+fig.tight_layout()
+
+# %%
+# Which modes make the error? ``mode_contrib`` holds each truth mode's share
+# :math:`\mathcal{L}_i(\rho(t))\,\eta_i(t)` along the path. The flexible
+# modes beyond the design model's six are small: the design model suffices.
+nr = 3
+for kind, sim in sims.items():
+    peaks = np.abs(sim.mode_contrib[:, nr:]).max(axis=0)
+    top = np.argsort(peaks)[::-1][:4]
+    print(f"{kind:>6}: largest flexible contributions "
+          + ", ".join(f"flexible mode {i + 1} ({1e9 * peaks[i]:.1f} nm)" for i in top))
