@@ -173,8 +173,9 @@ fig.tight_layout()
 
 # %%
 # Which modes make the error? ``mode_contrib`` holds each truth mode's share
-# :math:`\mathcal{L}_i(\rho(t))\,\eta_i(t)` along the path. The flexible
-# modes beyond the design model's six are small: the design model suffices.
+# :math:`\mathcal{L}_i(\rho(t))\,\eta_i(t)` along the path (flexible modes
+# numbered from 1). The modes beyond the design model's six contribute little:
+# the 3 + 6 mode design model suffices.
 nr = 3
 for kind, sim in sims.items():
     peaks = np.abs(sim.mode_contrib[:, nr:]).max(axis=0)
