@@ -49,10 +49,15 @@ rigid-body shapes are exactly ``1, x - x_c, y - y_c`` (``rigid_shapes="affine"``
 truth of :class:`~spatial_hinf.wafer_stage.WaferStage`. Flexible modes (modal
 damping) have unit peak ``max_s |L_hat[s, i]| = 1`` with the largest-magnitude
 entry positive. With ``damping="viscous"`` per-mode scaling is *not* free (it
-would make ``D_m`` non-symmetric): only one common scale of the flexible block
-is, fixed so that the geometric mean over flexible modes of
-``rms(L_hat[:, i]) / rms(R[i, :])`` is 1 (for point sensors and point forces this
-approximates mass normalisation); signs as for modal damping.
+would make ``D_m`` non-symmetric): the FRF fixes the scales only through the
+weak damping coupling, and a Levenberg-Marquardt iteration creeps along that
+valley for hundreds of steps. The viscous fit therefore constrains every
+flexible mode to be *balanced*, ``rms(L_hat[:, i]) = rms(R[i, :])`` (for point
+sensors and point forces spread over the stage this approximates mass
+normalisation; on the benchmark the true mass-normalised modes are balanced
+within about +-15 %), by projected steps and an exact retraction; signs as for
+modal damping. The off-diagonal entries of ``D_m`` are then in these
+coordinates.
 
 References
 ----------
@@ -222,7 +227,8 @@ class _Problem:
     """Data, weights and the parameter layout of one fit."""
 
     def __init__(self, freq: np.ndarray, H: np.ndarray, W2: np.ndarray, nr: int, nf: int,
-                 viscous: bool, free_rigid: bool, use_res: bool, n_pm: int = 0) -> None:
+                 viscous: bool, free_rigid: bool, use_res: bool, n_pm: int = 0,
+                 free_pm: bool = True) -> None:
         self.freq = freq
         self.w = 2 * np.pi * freq
         self.s = 1j * self.w
@@ -234,11 +240,12 @@ class _Problem:
         self.free_rigid = free_rigid
         self.use_res = use_res
         self.n_pm = n_pm
+        self.free_pm = free_pm and n_pm > 0   # pseudo-mode poles estimated (else fixed)
         if viscous:
             self.dpairs = [(i, j) for i in range(nf) for j in range(i, nf)]
         else:
             self.dpairs = [(i, i) for i in range(nf)]
-        self.n_glob = nf + len(self.dpairs) + (nr + nf) * self.nu + 2 * n_pm
+        self.n_glob = nf + len(self.dpairs) + (nr + nf) * self.nu + 2 * n_pm * self.free_pm
         self.n_loc = nf + (nr if free_rigid else 0) + (self.nu if use_res else 0) + n_pm * self.nu
         self.n_par = self.n_glob + self.ny * self.n_loc
         self.Wsum = float(np.sum(W2 * np.abs(H) ** 2))
@@ -252,7 +259,7 @@ class _Problem:
         if self.use_res:
             loc.append(st.Dres)
         loc.extend(st.Au[: self.n_pm])
-        pm = st.pm[: self.n_pm].ravel()
+        pm = st.pm[: self.n_pm].ravel() if self.free_pm else np.zeros(0)
         return np.concatenate([st.wf, d, st.R.ravel(), pm, np.hstack(loc).ravel()])
 
     def unpack(self, x: np.ndarray, ref: _State) -> _State:
@@ -267,8 +274,10 @@ class _Problem:
         R = x[i:i + (nr + nf) * nu].reshape(nr + nf, nu).copy()
         i += (nr + nf) * nu
         npm = self.n_pm
-        pm = x[i:i + 2 * npm].reshape(npm, 2).copy()
-        i += 2 * npm
+        pm = ref.pm.copy()
+        if self.free_pm:
+            pm = x[i:i + 2 * npm].reshape(npm, 2).copy()
+            i += 2 * npm
         loc = x[i:].reshape(ny, self.n_loc)
         Lf = loc[:, :nf].copy()
         j = nf
@@ -282,6 +291,34 @@ class _Problem:
             j += nu
         Au = loc[:, j:j + npm * nu].reshape(ny, npm, nu).transpose(1, 0, 2).copy()
         return _State(wf, Dm, R, Lf, Lr, Dres, pm, Au)
+
+    def gauge(self, st: _State) -> np.ndarray:
+        """Directions ``(n_par, n_g)`` along which the FRF is invariant to first order.
+
+        Per flexible mode ``L[:, i] -> L[:, i] (1 + e)``, ``R[i] -> R[i] (1 - e)`` (exact for
+        modal damping; with viscous damping only the common scale is exact and the
+        per-mode ones are weakly identified, see :func:`_balance`); for free rigid shapes
+        ``L_r -> L_r (I + E)``, ``R_r -> (I - E) R_r``.
+        """
+        nf, nr = self.nf, self.nr
+        zero = _State(np.zeros(nf), np.zeros((nf, nf)), np.zeros_like(st.R),
+                      np.zeros_like(st.Lf), np.zeros_like(st.Lr), np.zeros_like(st.Dres),
+                      np.zeros_like(st.pm), np.zeros_like(st.Au))
+        dirs = []
+        groups = [[i] for i in range(nf)]
+        for grp in groups if nf else []:
+            z = zero.copy()
+            z.Lf[:, grp] = st.Lf[:, grp]
+            z.R[[nr + i for i in grp]] = -st.R[[nr + i for i in grp]]
+            dirs.append(self.pack(z))
+        if self.free_rigid:
+            for a in range(nr):
+                for b in range(nr):
+                    z = zero.copy()
+                    z.Lr[:, b] = st.Lr[:, a]
+                    z.R[a] = -st.R[b]
+                    dirs.append(self.pack(z))
+        return np.column_stack(dirs) if dirs else np.zeros((self.n_par, 0))
 
     # -- model on the pole basis
     def poles(self, st: _State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -391,7 +428,7 @@ class _Problem:
                     cR[k, :, u, :n2] = P * V[m - nr][None, :]
         blocks.append(cR)
         npm = self.n_pm
-        for k in range(npm):
+        for k in range(npm if self.free_pm else 0):
             c = np.zeros((2, ny, nu, npb), complex)
             c[0, :, :, 2 * n2 + 2 + npm + k] = st.Au[k]
             c[1, :, :, 2 * n2 + 2 + 2 * npm + k] = st.Au[k]
@@ -578,8 +615,10 @@ def _balance(st: _State) -> None:
 
 
 def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
-                         ftol: float = 1e-10) -> tuple[_State, int, bool, float]:
+                         ftol: float = 1e-9) -> tuple[_State, int, bool, float]:
     """Bounded Levenberg-Marquardt with Marquardt (diagonal) scaling."""
+    st = st.copy()
+    _balance(st)
     x = prob.pack(st)
     JTJ, g, cost = prob.normal_equations(st)
     lam_lm, nu_lm = 1e-3, 2.0
@@ -591,6 +630,10 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
         d = np.sqrt(np.maximum(np.diag(JTJ), 1e-30 * max(np.diag(JTJ).max(), 1e-300)))
         A = JTJ / d[:, None] / d[None, :]
         gs = g / d
+        Z = prob.gauge(st) * d[:, None]
+        if Z.shape[1]:   # suppress steps along the scale ambiguities (g @ Z = 0 for modal)
+            Z /= np.maximum(np.linalg.norm(Z, axis=0), 1e-300)
+            A = A + 1e3 * (Z @ Z.T)
         accepted = False
         for _ in range(30):
             try:
@@ -601,6 +644,7 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
                 continue
             dx = step / d
             trial = prob.unpack(x + dx, st)
+            _balance(trial)     # retraction onto the balanced scaling (cost-neutral if modal)
             ok = np.all(trial.wf > 0) and np.all(np.isfinite(dx))
             if ok and prob.n_pm:
                 ok = bool(np.all(trial.pm[:, 0] > prob.w[-1]) and np.all(trial.pm[:, 1] >= 0))
@@ -622,8 +666,8 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
             converged = True  # no decrease possible: at a (local) minimum
             break
         rel = (cost - c_new) / max(cost, 1e-300)
-        x = x + dx
         st = trial
+        x = prob.pack(st)
         JTJ, g, cost = prob.normal_equations(st)
         small = small + 1 if rel < ftol else 0
         if small >= 2 or rel < 1e-14:
@@ -787,9 +831,8 @@ def fit_modal(
     st = _lsfd(prob, wf0, z0, Lr0, free_rigid=prob.free_rigid, pm=pm0)
     st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter)
     if damping == "viscous" and nf:
-        _balance(st)
         prob = _Problem(freq, H, W2, nr, nf, viscous=True, free_rigid=prob.free_rigid,
-                        use_res=prob.use_res, n_pm=n_pm)
+                        use_res=prob.use_res, n_pm=n_pm, free_pm=False)
         st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter)
     if not conv:
         warnings.warn(f"fit_modal: Levenberg-Marquardt did not converge in {max_iter} "
@@ -806,12 +849,8 @@ def _normalise(prob: _Problem, st: _State, affine: bool) -> _State:
     st.Dm = st.Dm[np.ix_(order, order)]
     st.Lf = st.Lf[:, order]
     st.R = np.vstack([st.R[:nr], st.R[nr:][order]])
-    if prob.viscous and nf:
-        peaks = np.abs(st.Lf).max(0)
-        ratio = np.sqrt(np.mean(st.Lf ** 2, 0)) / np.sqrt(np.mean(st.R[nr:] ** 2, 1))
-        c = np.exp(-0.5 * np.mean(np.log(ratio)))
-        scale = np.full(nf, 1.0 / c)  # L <- L * c, R <- R / c
-        del peaks
+    if prob.viscous:
+        scale = np.ones(nf)     # balanced modes (see _balance): only signs are chosen
     else:
         scale = np.abs(st.Lf).max(0) if nf else np.zeros(0)
     for i in range(nf):
