@@ -26,8 +26,9 @@ point of interest, :math:`e_z`, simulated on the truth, is the common yardstick.
 # %%
 # Shared set-up
 # -------------
-# Design model, completed shapes and truth as in tutorial 4; the simulation is
-# the same open-loop feedforward run.
+# Design model, completed shapes, reference, point of interest and the 100 Hz
+# feedback as in tutorial 4; every design is simulated on the truth with
+# :func:`~spatial_hinf.simulation.simulate`.
 import itertools
 import os
 from concurrent.futures import ThreadPoolExecutor
@@ -38,55 +39,39 @@ import numpy as np
 from spatial_hinf.feedforward import design_global_feedforward
 from spatial_hinf.plant import reference_weight
 from spatial_hinf.shapes import complete_shapes
+from spatial_hinf.simulation import feedback_controller, point_of_interest, point_to_point, simulate
 from spatial_hinf.spatial import Rectangle
 from spatial_hinf.sweep import sweep
 from spatial_hinf.wafer_stage import WaferStage
 
 FAST = os.environ.get("SPATIAL_HINF_FAST", "") not in ("", "0")
 TS = 1e-4
-GRID = ({"tau": [2, 5], "alpha": [20.0], "fc": [1000.0]} if FAST else
+GRID = ({"tau": [5, 8], "alpha": [20.0], "fc": [1000.0]} if FAST else
         {"tau": [2, 3, 5, 8], "alpha": [1.0, 20.0, 100.0], "fc": [500.0, 1000.0, 2000.0]})
 
 ws = WaferStage()
 model = ws.truth_model(actuator_xy=ws.local_actuator_xy, n_modes=9)
 shapes = complete_shapes(model, domain=Rectangle(0.0, 0.0, ws.lx, ws.ly))
-truth = ws.truth_model(sensor_xy=ws.local_sensor_xy, actuator_xy=ws.local_actuator_xy,
-                       n_modes=15 if FAST else 27)
-G = truth.discretize(TS, outputs="modal")
-Ad, Bd = np.asarray(G.A), np.asarray(G.B)
-
-t = np.arange(int(round((0.03 if FAST else 0.05) / TS))) * TS
-s = np.clip(t / 0.015, 0.0, 1.0)
-r_z = 1e-3 * (35 * s ** 4 - 84 * s ** 5 + 70 * s ** 6 - 20 * s ** 7)
-xc, yc = ws.wafer_center
-rho_t = np.column_stack([xc + 0.9 * ws.wafer_radius * np.sin(2 * np.pi * t / 0.02),
-                         np.full_like(t, yc)])
-L_poi = ws.truth_shapes(rho_t, truth.n_modes)
-
-
-def peak_error(design) -> float:
-    """Peak |e_z(rho(t), t)| in metres on the truth under the design's forces."""
-    u = design.apply(r_z)
-    x = np.zeros(Ad.shape[0])
-    z = np.empty(t.size)
-    for k in range(t.size):
-        z[k] = L_poi[k] @ x[:truth.n_modes]
-        x = Ad @ x + Bd @ u[k]
-    return float(np.abs(r_z - z).max())
+ref = point_to_point(stroke=1e-3, Ts=TS, duration=0.07 if FAST else 0.12)
+rho = point_of_interest(ref.t, ws.wafer_center, ws.wafer_radius)
+feedback = feedback_controller(model, ws.local_sensor_xy, TS)
+predictor = model.select(outputs=range(4))
 
 
 # %%
 # The design function
 # -------------------
-# One grid point = one certified global design plus one simulation. It returns
+# One grid point = one certified global design plus one closed-loop simulation
+# on the truth. It returns
 # a dict, whose items become the columns of the table.
 def design_point(tau: int, alpha: float, fc: float) -> dict:
     W_e = np.diag([alpha] * 4 + [1.0] * (model.n_modes - 4))
     W_r0 = reference_weight(fc, 300.0, 3.0, 2)
     d = design_global_feedforward(model, shapes, ws.wafer, tau=tau, Ts=TS, W_e=W_e,
                                   W_r0=W_r0)
-    return {"gamma": d.gamma, "dc_error": d.dc_error, "peak_ez_nm": 1e9 * peak_error(d),
-            "certified": d.certificate.ok}
+    sim = simulate(d, ws, ref, rho, feedback=feedback, predictor=predictor)
+    return {"gamma": d.gamma, "dc_error": d.dc_error, "peak_ez_nm": 1e9 * sim.metrics["peak_ez"],
+            "wafer_rms_nm": 1e9 * sim.metrics["rms_wafer"], "certified": d.certificate.ok}
 
 
 # %%
@@ -113,7 +98,7 @@ for f in result.failures:
 # The table (a :class:`pandas.DataFrame` via ``to_dataframe()``):
 df = result.to_dataframe()
 ok = df[df["ok"]]
-print(ok[["tau", "alpha", "fc", "gamma", "dc_error", "peak_ez_nm", "wall_time"]]
+print(ok[["tau", "alpha", "fc", "gamma", "dc_error", "peak_ez_nm", "wafer_rms_nm", "wall_time"]]
       .to_string(index=False, float_format=lambda v: f"{v:.4g}"))
 
 # %%
@@ -140,6 +125,16 @@ for ax in (ax1, ax2):
 ax1.legend(fontsize=7)
 fig.tight_layout()
 
-best = ok.loc[ok["peak_ez_nm"].idxmin()]
-print(f"best design: tau={best['tau']}, alpha={best['alpha']:g}, fc={best['fc']:g} Hz "
-      f"-> peak e_z {best['peak_ez_nm']:.2f} nm (gamma {best['gamma']:.3g})")
+if len(ok):
+    best = ok.loc[ok["peak_ez_nm"].idxmin()]
+    print(f"best design: tau={best['tau']}, alpha={best['alpha']:g}, fc={best['fc']:g} Hz "
+          f"-> peak e_z {best['peak_ez_nm']:.2f} nm (gamma {best['gamma']:.3g})")
+
+# %%
+# The failures are part of the result: the table says which settings the
+# synthesis refused and why (a :class:`~spatial_hinf.errors.CertificateError`
+# means a solver claimed a bound that the independent check did not confirm --
+# the design was rejected, not returned). Group them by error type:
+if len(result.failures):
+    kinds = df[~df["ok"]]["error"].str.split(":").str[0]
+    print(kinds.value_counts().to_string())
