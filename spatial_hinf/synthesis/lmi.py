@@ -221,7 +221,8 @@ def _controller_lmi(
     th = cp.Variable((k + m2, k + p2))
     g = cp.Variable(nonneg=True)
     if discrete:
-        # [[X^-1, Acl, Bcl, 0], [Acl^T, X, 0, Ccl^T], [Bcl^T, 0, g I, Dcl^T], [0, Ccl, Dcl, g I]] > 0
+        # [[X^-1, Acl, Bcl, 0], [Acl^T, X, 0, Ccl^T],
+        #  [Bcl^T, 0, g I, Dcl^T], [0, Ccl, Dcl, g I]] > 0
         xi = np.linalg.inv(x)
         xi = 0.5 * (xi + xi.T)
         nn = 2 * n
