@@ -104,19 +104,39 @@ def test_tutorial_full(script, monkeypatch, tmp_path):
     print(f"{script.name} (full): {elapsed:.1f} s")
 
 
-def test_api_reference_lists_every_public_name():
+def _documented_objects() -> set[int]:
+    """ids of the objects the autosummary tables of docs/api.rst document."""
     text = (DOCS / "api.rst").read_text(encoding="utf-8")
-    missing = []
-    for name in spatial_hinf.__all__:
-        if name.startswith("__"):
+    ids: set[int] = set()
+    for entry in re.findall(r"^ {3}([A-Za-z_][\w.]*)\s*$", text, re.M):
+        path = entry if entry.startswith("spatial_hinf") else f"spatial_hinf.{entry}"
+        mod, _, attr = path.rpartition(".")
+        # a module entry and an attribute of the same name (``spatial_hinf.sweep`` is
+        # both the module and, re-exported, the function): record whatever resolves
+        try:
+            ids.add(id(importlib.import_module(path)))
+        except ImportError:
+            pass
+        try:
+            ids.add(id(getattr(importlib.import_module(mod), attr)))
+        except (ImportError, AttributeError):
+            pass
+    return ids
+
+
+def test_api_reference_lists_every_public_name():
+    documented = _documented_objects()
+    missing = [name for name in spatial_hinf.__all__
+               if not name.startswith("__") and id(getattr(spatial_hinf, name)) not in documented]
+    assert not missing, f"docs/api.rst does not document spatial_hinf.{missing}"
+    # and every public submodule has its page
+    for mod in ("modal", "identification", "shapes", "spatial", "synthesis", "plant",
+                "feedforward", "simulation", "sweep", "plate", "wafer_stage"):
+        try:
+            m = importlib.import_module(f"spatial_hinf.{mod}")
+        except ModuleNotFoundError:
             continue
-        obj = getattr(spatial_hinf, name)
-        mod = getattr(obj, "__module__", "") or ""
-        short = mod.removeprefix("spatial_hinf.")
-        candidates = {f"{short}.{name}", f"spatial_hinf.{name}", f"{mod}.{name}"}
-        if not any(re.search(rf"(^|\s|`){re.escape(c)}\b", text, re.M) for c in candidates):
-            missing.append(f"{mod}.{name}")
-    assert not missing, f"docs/api.rst does not list: {missing}"
+        assert id(m) in documented, f"docs/api.rst has no module page for spatial_hinf.{mod}"
 
 
 # ---------------------------------------------------------------- (b) docstrings
@@ -145,11 +165,8 @@ KNOWN_VIOLATIONS: dict[str, str] = {
     # not yet in any checked namespace; listed so that exporting them keeps CI green
     "spatial_hinf.identification.fit_modal": "Parameters section misses n_upper",
     "spatial_hinf.identification.ModeFit": "cites nothing",
-    "spatial_hinf.shapes.ModeShapes": "__post_init__ raises, no Raises section",
     "spatial_hinf.shapes.ShapeFit": "cites nothing",
     "spatial_hinf.shapes.beam_function": "cites nothing",
-    "spatial_hinf.spatial.Rectangle": "cites nothing",
-    "spatial_hinf.spatial.Polygon": "cites nothing",
     "spatial_hinf.plant.coprime_factors": "cites nothing",
     "spatial_hinf.plant.delay": "cites nothing",
     "spatial_hinf.plant.relative_degree": "raises, no Raises section; cites nothing",
@@ -159,7 +176,6 @@ KNOWN_VIOLATIONS: dict[str, str] = {
     "spatial_hinf.plotting.require_matplotlib": "cites nothing",
     "spatial_hinf.simulation.Reference": "cites nothing",
     "spatial_hinf.simulation.feedback_controller": "cites nothing",
-    "spatial_hinf.simulation.RigidBodyFeedforward": "Parameters section misses tau",
 }
 
 
