@@ -495,17 +495,36 @@ def _weights(frf: FrequencyResponse, H: np.ndarray, sel: np.ndarray, weights: st
 
 
 def _find_poles(freq: np.ndarray, H: np.ndarray, nf: int) -> tuple[np.ndarray, np.ndarray]:
-    """CMIF peaks: ``nf`` most prominent peaks of the largest singular value, half-power zeta."""
-    sv = np.linalg.svd(H, compute_uv=False)[:, 0]
-    db = 20 * np.log10(np.maximum(sv, 1e-300))
-    peaks, props = scipy.signal.find_peaks(db, prominence=6.0)
-    if peaks.size < nf:
-        raise fail("n_flex", f"at most {peaks.size} (clear resonances found in the band: "
-                   f"{peaks.size}, CMIF peaks with prominence >= 6 dB); narrow freq_range, "
+    """CMIF peaks with half-power damping (start values from the data alone).
+
+    Peaks of the three largest singular values of ``H`` per line (prominence
+    >= 3 dB for the largest, >= 6 dB for the others: a mode whose residue is nearly
+    orthogonal to the dominant direction only shows in a lower curve); a peak of a
+    lower curve counts only where that curve is within 26 dB of the largest, and
+    peaks closer than 1.5 % in frequency are
+    one resonance. The ``nf`` most prominent resonances are kept.
+    """
+    sv_all = np.linalg.svd(H, compute_uv=False)
+    cand = []
+    for j in range(min(3, sv_all.shape[1])):
+        dbj = 20 * np.log10(np.maximum(sv_all[:, j], 1e-300))
+        pk, props = scipy.signal.find_peaks(dbj, prominence=3.0 if j == 0 else 6.0)
+        for k, p in zip(pk, props["prominences"], strict=True):
+            if sv_all[k, j] >= 0.05 * sv_all[k, 0]:
+                cand.append((p, k, j))
+    cand.sort(key=lambda c: -c[0])
+    chosen: list[tuple[float, int, int]] = []
+    for c in cand:
+        if all(abs(freq[c[1]] - freq[q[1]]) > 0.015 * freq[c[1]] for q in chosen):
+            chosen.append(c)
+    if len(chosen) < nf:
+        raise fail("n_flex", f"at most {len(chosen)} (clear resonances found in the band: "
+                   f"{len(chosen)}, CMIF peaks); narrow freq_range, "
                    "lower n_flex or pass init=", nf)
-    keep = np.sort(peaks[np.argsort(props["prominences"])[::-1][:nf]])
+    chosen = sorted(chosen[:nf], key=lambda c: c[1])
     fpk, zeta = [], []
-    for k in keep:
+    for _, k, j in chosen:
+        db = 20 * np.log10(np.maximum(sv_all[:, j], 1e-300))
         fk = freq[k]
         if 0 < k < freq.size - 1:   # parabolic refinement of the peak
             y0, y1, y2 = db[k - 1:k + 2]
