@@ -245,6 +245,28 @@ def lft(P: control.StateSpace, K: Any, nmeas: int, ncon: int) -> control.StateSp
 # --------------------------------------------------------------------------------------
 
 
+def similarity(pt: Partition, t: np.ndarray, ti: np.ndarray) -> Partition:
+    """State transformation ``x = T x~`` (``ti`` = ``T^{-1}``)."""
+    return pt.replace(A=ti @ pt.A @ t, B1=ti @ pt.B1, B2=ti @ pt.B2, C1=pt.C1 @ t, C2=pt.C2 @ t)
+
+
+def balance_states(pt: Partition) -> Partition:
+    """Diagonal state scaling balancing ``[[A, B], [C, 0]]`` (cf. MATLAB ``ssbal``)."""
+    if pt.n == 0:
+        return pt
+    b = np.hstack([pt.B1, pt.B2])
+    c = np.vstack([pt.C1, pt.C2])
+    k = max(b.shape[1], c.shape[0])
+    m = np.zeros((pt.n + k, pt.n + k))
+    m[: pt.n, : pt.n] = pt.A
+    m[: pt.n, pt.n : pt.n + b.shape[1]] = b
+    m[pt.n : pt.n + c.shape[0], : pt.n] = c
+    _, (sc, _) = sla.matrix_balance(m, permute=False, separate=True)
+    d = sc[: pt.n] / sc[pt.n :].mean() if k else sc[: pt.n]
+    return similarity(pt, np.diag(d), np.diag(1.0 / d))
+
+
+
 def bilinear_d2c(
     a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, scale: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

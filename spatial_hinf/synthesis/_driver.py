@@ -36,6 +36,8 @@ from ._common import (
     spectral_bound,
     validate_plant,
 )
+from ._common import balance_states as _balance
+from ._common import similarity as _similarity
 from .lmi import check_solver, lmi_continuous
 from .norms import hinf_norm
 from .result import Certificate, HinfResult
@@ -62,25 +64,6 @@ def _to_continuous(pt: Partition) -> tuple[Partition, float | None]:
     cp = Partition(a, b[:, :m1], b[:, m1:], c[:p1], c[p1:], d[:p1, :m1], d[:p1, m1:],
                    d[p1:, :m1], d[p1:, m1:], 0)
     return cp, sc
-
-
-def _similarity(pt: Partition, t: np.ndarray, ti: np.ndarray) -> Partition:
-    return pt.replace(A=ti @ pt.A @ t, B1=ti @ pt.B1, B2=ti @ pt.B2, C1=pt.C1 @ t, C2=pt.C2 @ t)
-
-
-def _balance(pt: Partition) -> Partition:
-    if pt.n == 0:
-        return pt
-    b = np.hstack([pt.B1, pt.B2])
-    c = np.vstack([pt.C1, pt.C2])
-    k = max(b.shape[1], c.shape[0])
-    m = np.zeros((pt.n + k, pt.n + k))
-    m[: pt.n, : pt.n] = pt.A
-    m[: pt.n, pt.n : pt.n + b.shape[1]] = b
-    m[pt.n : pt.n + c.shape[0], : pt.n] = c
-    _, (sc, _) = sla.matrix_balance(m, permute=False, separate=True)
-    d = sc[: pt.n] / sc[pt.n :].mean() if k else sc[: pt.n]
-    return _similarity(pt, np.diag(d), np.diag(1.0 / d))
 
 
 def _gramian_scaling(pt: Partition, ak, bk, ck, dk, reg: float = 1e-6) -> Partition | None:
@@ -171,7 +154,7 @@ def hinfsyn(
     solver: str = "CLARABEL",
     gamma_tol: float = 1e-4,
     regularisation: float = 1e-6,
-    domain: str = "discrete",
+    domain: str = "continuous",
 ) -> HinfResult:
     """H-infinity synthesis with an independently certified result.
 
@@ -201,10 +184,10 @@ def hinfsyn(
         singular problems (rank-deficient ``D12``/``D21`` after the bilinear map).
     domain : {"discrete", "continuous"}
         For discrete plants and ``method="lmi"``: pose the LMIs in discrete time (DESIGN
-        section 8 formulas, default) or in the bilinear continuous domain. The latter is
-        degenerate when the optimal controller has a pole at ``z = -1`` (it maps to
-        ``s = infinity``; e.g. the SB10DD example), the former when poles crowd ``z = 1``
-        without state scaling. Ignored for continuous plants.
+        section 8 formulas) or, default, in the bilinear continuous domain (exact, and
+        measured better conditioned on 10 kHz plants whose poles crowd ``z = 1``). Both are
+        slow to converge when the optimum lies at infinity in the LMI variables (singular
+        Riccati solutions; e.g. the SB10DD example). Ignored for continuous plants.
 
     Returns
     -------
@@ -289,6 +272,14 @@ def hinfsyn(
             pass  # the LMI decides feasibility itself; only the preconditioning is lost
         if not np.isfinite(g0) or g0 <= 0:
             g0 = 1.0
+        alpha = 1.0
+        if not lmi_discrete and base.n:
+            # frequency normalisation s' = s / alpha (H-inf norm unchanged): eigenvalues of
+            # order one instead of up to 2/Ts
+            alpha = max(float(np.max(np.abs(np.linalg.eigvals(base.A)))), 1e-300)
+            ra = np.sqrt(alpha)
+            base = base.replace(A=base.A / alpha, B1=base.B1 / ra, B2=base.B2 / ra,
+                                C1=base.C1 / ra, C2=base.C2 / ra)
         try:
             lo = lmi_continuous(_scale_z(base, g0), solver=solver_name, gamma_tol=gamma_tol,
                                 discrete=lmi_discrete)
@@ -296,7 +287,8 @@ def hinfsyn(
             hint = infeasibility_hint(P, nmeas, ncon)
             raise InfeasibleError(f"{exc}. {hint}".strip()) from None
         ek = np.eye(lo.ak.shape[0])
-        ak, bk, ck, dk = lo.ak, lo.bk, lo.ck, lo.dk
+        ra = np.sqrt(alpha)
+        ak, bk, ck, dk = lo.ak * alpha, lo.bk * ra, lo.ck * ra, lo.dk
         claimed = lo.gamma * g0
         glow = lo.gamma_opt * g0
         status = lo.status

@@ -105,6 +105,9 @@ def _sym(e: Any) -> Any:
 def _solve(prob: cp.Problem, solver: str, stage: str) -> tuple[str, int]:
     try:
         prob.solve(solver=solver)
+        import os
+        if os.environ.get("SHINF_DEBUG"):
+            print("solve", prob.solver_stats.solve_time, prob.compilation_time)
     except cp.error.SolverError as exc:
         raise SolverError(
             f"{stage}: cvxpy solver {solver} failed ({exc}); try solver='SCS' or 'CLARABEL', "
@@ -189,6 +192,8 @@ def _elimination(
     if t is None:
         obj = cp.Minimize(g)
     else:
+        # centring: bounded R, S (the optimum of step 1 may lie at infinity when the
+        # Riccati solutions are singular), maximal margin
         big = 1e4
         cons += [r << big * np.eye(n), s << big * np.eye(n), t <= 1.0]
         obj = cp.Maximize(t)
@@ -218,11 +223,25 @@ def _controller_lmi(
     d0w = np.vstack([np.zeros((k, m1)), d21])
     c0z = np.hstack([c1, np.zeros((p1, k))])
     d0u = np.hstack([np.zeros((p1, k)), d12])
+    # congruence with X = L L^T: closed-loop coordinates L^T x make the Lyapunov matrix the
+    # identity, which conditions the controller LMI far better (X itself may span 1e6)
+    lchol = np.linalg.cholesky(x)
+    lt = lchol.T
+    lti = sla.solve_triangular(lchol, np.eye(x.shape[0]), lower=True).T  # L^{-T}
+    a0 = lt @ a0 @ lti
+    bb = lt @ bb
+    cc = cc @ lti
+    b0w = lt @ b0w
+    c0z = c0z @ lti
+    x = np.eye(x.shape[0])
     th = cp.Variable((k + m2, k + p2))
+    # bounded controller matrices: keeps the problem compact (Clarabel otherwise fails on
+    # near-degenerate X) and the realisation moderate
+    theta_max = 1e4 * max(1.0, float(np.linalg.norm(a, 2)))
     g = cp.Variable(nonneg=True)
     if discrete:
-        # [[X^-1, Acl, Bcl, 0], [Acl^T, X, 0, Ccl^T],
-        #  [Bcl^T, 0, g I, Dcl^T], [0, Ccl, Dcl, g I]] > 0
+        # [[X^-1, Acl, Bcl, 0], [Acl^T, X, 0, Ccl^T], [Bcl^T, 0, g I, Dcl^T],
+        #  [0, Ccl, Dcl, g I]] > 0
         xi = np.linalg.inv(x)
         xi = 0.5 * (xi + xi.T)
         nn = 2 * n
@@ -251,7 +270,8 @@ def _controller_lmi(
             bmat = staticmethod(cp.bmat)
 
         nb = 4 * n + m1 + p1
-        prob = cp.Problem(cp.Minimize(g), [_sym(brl(th, g, _Cp)) >> eps * np.eye(nb)])
+        prob = cp.Problem(cp.Minimize(g), [_sym(brl(th, g, _Cp)) >> eps * np.eye(nb),
+                                           cp.norm(th, "fro") <= theta_max])
         status, it = _solve(prob, solver, "controller LMI")
         thv = np.array(th.value)
         gv = float(g.value)
@@ -270,7 +290,8 @@ def _controller_lmi(
             ]
         )
         nb = 2 * n + m1 + p1
-        prob = cp.Problem(cp.Minimize(g), [_sym(big) << -eps * np.eye(nb)])
+        prob = cp.Problem(cp.Minimize(g), [_sym(big) << -eps * np.eye(nb),
+                                           cp.norm(th, "fro") <= theta_max])
         status, it = _solve(prob, solver, "controller LMI")
         thv = np.array(th.value)
         gv = float(g.value)

@@ -30,9 +30,9 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import InfeasibleError
-from ._common import Partition
+from ._common import Partition, balance_states
 
-__all__ = ["riccati_continuous", "RiccatiOutcome"]
+__all__ = ["riccati_continuous", "RiccatiOutcome", "rank_deficient"]
 
 _MAX_BRACKET = 60
 _MAX_BISECT = 80
@@ -106,10 +106,13 @@ def _ric(h: np.ndarray, n: int) -> tuple[np.ndarray | None, str]:
         t, z, sdim = sla.schur(h, output="real", sort="lhp")
     except (np.linalg.LinAlgError, ValueError):
         return None, "Schur decomposition failed"
-    ev = np.diag(t) if t.size else np.zeros(0)
-    # real parts of eigenvalues = diagonal of the quasi-triangular T
-    if ev.size and np.min(np.abs(ev)) <= 1e-10 * hn:
+    ev = sla.eigvals(t) if t.size else np.zeros(0)
+    rad = float(np.max(np.abs(ev))) if ev.size else 0.0
+    # eigenvalue on the imaginary axis, relative to its own size (a well-scaled H has
+    # eigenvalues from the slow rigid-body modes to 2/Ts; an absolute test fails there)
+    if ev.size and np.any(np.abs(ev.real) <= 1e-10 * np.maximum(np.abs(ev), 1e-8 * rad)):
         return None, "Hamiltonian eigenvalue on the imaginary axis"
+    del hn
     if sdim != n:
         return None, f"{sdim} stable Hamiltonian eigenvalues, expected {n}"
     x1, x2 = z[:n, :n], z[n:, :n]
@@ -206,6 +209,25 @@ def _test_gamma(nz: _Normalised, gamma: float) -> tuple[tuple | None, str]:
     return (ek, ak, bk, ck, dk, x, y), ""
 
 
+def rank_deficient(pt: Partition, rtol: float = 1e-8) -> tuple[bool, bool]:
+    """Whether ``D12`` (column rank) and ``D21`` (row rank) are numerically deficient.
+
+    Scale invariant: ``sigma_min(D12)`` is compared with the high-frequency size of
+    ``P12``, ``||C1|| ||B2|| / ||A|| + ||D12||`` (and dually for ``D21``).
+    """
+    m1, m2, p1, p2 = pt.dims
+    an = max(float(np.linalg.norm(pt.A, 2)) if pt.n else 0.0, 1e-300)
+    sc12 = float(np.linalg.norm(pt.C1, 2) * np.linalg.norm(pt.B2, 2)) / an + float(
+        np.linalg.norm(pt.D12, 2))
+    sc21 = float(np.linalg.norm(pt.C2, 2) * np.linalg.norm(pt.B1, 2)) / an + float(
+        np.linalg.norm(pt.D21, 2))
+    s12 = np.linalg.svd(pt.D12, compute_uv=False)
+    s21 = np.linalg.svd(pt.D21, compute_uv=False)
+    bad12 = p1 < m2 or s12.size < m2 or s12.min() <= rtol * max(sc12, 1e-300)
+    bad21 = m1 < p2 or s21.size < p2 or s21.min() <= rtol * max(sc21, 1e-300)
+    return bool(bad12), bool(bad21)
+
+
 def riccati_continuous(
     pt: Partition,
     *,
@@ -246,17 +268,18 @@ def riccati_continuous(
         float(np.linalg.norm(np.hstack([pt.C1, pt.D11, pt.D12]), 2)),
         float(np.linalg.norm(np.vstack([pt.B1, pt.D11, pt.D21]), 2)),
     )
+    sing12, sing21 = rank_deficient(pt)
     work = pt
-    if p1 < m2 or s12.size < m2 or s12.min() <= 1e-9 * scale:
-        eps = regularisation * scale
+    if sing12:
+        eps = regularisation * max(1e-300, float(np.linalg.norm(pt.C1, 2)))
         work = work.replace(
             C1=np.vstack([work.C1, np.zeros((m2, work.n))]),
             D11=np.vstack([work.D11, np.zeros((m2, work.D11.shape[1]))]),
             D12=np.vstack([work.D12, eps * np.eye(m2)]),
         )
         regularised = True
-    if m1 < p2 or s21.size < p2 or s21.min() <= 1e-9 * scale:
-        eps = regularisation * scale
+    if sing21:
+        eps = regularisation * max(1e-300, float(np.linalg.norm(pt.B1, 2)))
         pz = work.C1.shape[0]
         work = work.replace(
             B1=np.hstack([work.B1, np.zeros((work.n, p2))]),
@@ -264,7 +287,19 @@ def riccati_continuous(
             D21=np.hstack([work.D21, eps * np.eye(p2)]),
         )
         regularised = True
+    del s12, s21
     nz = _normalise(work)
+    # re-balance after the normalisation (B2 V / s and C2 can be huge for a nearly singular
+    # problem); X, Y change by congruence, the controller's transfer function does not
+    nz = _Normalised(balance_states(nz.pt), nz.tu, nz.ty, nz.d_bound, nz.m1, nz.p1)
+    # frequency normalisation s' = s / alpha (norm-preserving): eigenvalues of order one
+    alpha = 1.0
+    if nz.pt.n:
+        alpha = max(float(np.max(np.abs(np.linalg.eigvals(nz.pt.A)))), 1e-300)
+        ra = np.sqrt(alpha)
+        q = nz.pt
+        nz = _Normalised(q.replace(A=q.A / alpha, B1=q.B1 / ra, B2=q.B2 / ra, C1=q.C1 / ra,
+                                   C2=q.C2 / ra), nz.tu, nz.ty, nz.d_bound, nz.m1, nz.p1)
     iters = 0
 
     def test(g: float):
@@ -319,7 +354,11 @@ def riccati_continuous(
         else:
             hi, best = mid, sol
     ek, ak, bk, ck, dk, x, y = best
+    # undo the frequency normalisation (E xk' = A xk + B y in the time of pt), then
     # back to the coordinates of pt: u = tu u', y' = ty y
+    ak = ak * alpha
+    bk = bk * np.sqrt(alpha)
+    ck = ck * np.sqrt(alpha)
     bk = bk @ nz.ty
     ck = nz.tu @ ck
     dk = nz.tu @ dk @ nz.ty
