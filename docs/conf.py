@@ -40,6 +40,13 @@ extensions = [
 ]
 
 autosummary_generate = True
+
+# Summaries in the API tables are first sentences; do not cut them at the
+# abbreviations every docstring here uses to cite the paper ("eq. (9)", "Sec. 4.2").
+import sphinx.ext.autosummary as _autosummary  # noqa: E402
+
+_autosummary.WELL_KNOWN_ABBREVIATIONS = tuple(_autosummary.WELL_KNOWN_ABBREVIATIONS) + (
+    "eq.", "eqs.", "Eq.", "Sec.", "Secs.", "Fig.", "Figs.", "Ref.", "cf.", "approx.")
 autosummary_imported_members = False
 autodoc_default_options: dict[str, object] = {}
 autodoc_typehints = "none"  # numpydoc sections carry the types

@@ -9,8 +9,8 @@ for every point of a grid, on any :class:`concurrent.futures.Executor` (or a
 :class:`SweepResult`. A point that fails is recorded with its error and traceback;
 it never stops the others and is never silently dropped.
 
-Example
--------
+Examples
+--------
 >>> from spatial_hinf import FreeFreePlate
 >>> from spatial_hinf.sweep import sweep
 >>> def first_mode(thickness):

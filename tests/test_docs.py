@@ -108,7 +108,9 @@ def _documented_objects() -> set[int]:
     """ids of the objects the autosummary tables of docs/api.rst document."""
     text = (DOCS / "api.rst").read_text(encoding="utf-8")
     ids: set[int] = set()
-    for entry in re.findall(r"^ {3}([A-Za-z_][\w.]*)\s*$", text, re.M):
+    entries = re.findall(r"^ {3}([A-Za-z_][\w.]*)\s*$", text, re.M)
+    entries += re.findall(r"^\.\. automodule:: ([\w.]+)", text, re.M)
+    for entry in entries:
         path = entry if entry.startswith("spatial_hinf") else f"spatial_hinf.{entry}"
         mod, _, attr = path.rpartition(".")
         # a module entry and an attribute of the same name (``spatial_hinf.sweep`` is
