@@ -455,14 +455,26 @@ class _Problem:
         ng, nl = self.n_glob, self.n_loc
         JTJ = np.zeros((self.n_par, self.n_par))
         g = np.zeros(self.n_par)
-        # global-global
-        Cg_c = np.ascontiguousarray(Cg.reshape(ng, ny * nu, npb).transpose(1, 0, 2))  # (c,a,p)
-        T = np.matmul(Cg_c.conj(), np.ascontiguousarray(M.reshape(ny * nu, npb, npb)))
-        JTJ[:ng, :ng] = np.real(np.einsum("caq,cbq->ab", T, Cg_c, optimize=True))
-        g[:ng] = np.real(np.einsum("caq,cq->a", Cg_c.conj(), N.reshape(ny * nu, npb)))
-        # global-local
-        T4 = T.reshape(ny, nu, ng, npb)
-        GL = np.real(np.einsum("ouaq,juq->aoj", T4, Cl, optimize=True))   # (a, o, j)
+        # global-global and global-local, exploiting that an R[m, u] parameter only acts
+        # on input u: per input, only the pole, pseudo-mode and that input's R rows are
+        # active (small per-channel GEMMs, below BLAS threading thresholds)
+        Cg4 = Cg.reshape(ng, ny, nu, npb)
+        n_pole = nf + len(self.dpairs)
+        r0 = n_pole
+        GL = np.zeros((ng, ny, nl))
+        for u in range(nu):
+            act = np.concatenate([np.arange(n_pole), r0 + np.arange(nr + nf) * nu + u,
+                                  np.arange(r0 + (nr + nf) * nu, ng)])
+            Cu = np.ascontiguousarray(Cg4[act][:, :, u, :].transpose(1, 0, 2))  # (o, a, p)
+            Cuc = Cu.conj()
+            Tu = np.empty_like(Cu)
+            for o in range(ny):
+                np.matmul(Cuc[o], M[o, u], out=Tu[o])
+            JTJ[np.ix_(act, act)] += np.real(Tu.transpose(1, 0, 2).reshape(act.size, -1)
+                                             @ Cu.transpose(0, 2, 1).reshape(-1, act.size))
+            g[act] += np.real(Cuc.transpose(1, 0, 2).reshape(act.size, -1)
+                              @ N[:, u, :].reshape(-1))
+            GL[act] += np.real(np.einsum("oaq,jq->aoj", Tu, Cl[:, u, :]))
         JTJ[:ng, ng:] = GL.reshape(ng, ny * nl)
         JTJ[ng:, :ng] = JTJ[:ng, ng:].T
         # local-local (block diagonal)

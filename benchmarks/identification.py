@@ -1,0 +1,160 @@
+"""Benchmark of step I1: ``fit_modal`` versus sdypy-EMA's LSCF + LSFD on the wafer stage.
+
+Run::
+
+    python benchmarks/identification.py            # both damping models and sdypy-EMA
+    python benchmarks/identification.py --quick    # fit_modal (modal damping) only
+
+Data: ``WaferStage().measure_frf(noise=0.01, seed=0)`` -- 8 inputs x 34 outputs x
+2400 lines (1 Hz .. 2170 Hz), truth 3 rigid + 24 flexible modes (the band holds
+the first 6). Reference values: ``WaferStage().model(6)``.
+
+sdypy-EMA (``pip install sdypy-EMA``) is a single-reference tool: all 272 channels
+are stacked as "locations", LSCF poles are computed on the full band and picked
+with the *true* frequencies (as its users do from a stabilisation chart), then
+LSFD (with lower and upper residuals) gives one complex residue per channel and
+mode; a rank-1 SVD of each mode's 34 x 8 residue gives its output and input
+shapes. fit_modal gets no true values at all.
+
+Printed: per-mode frequency error, damping error and MAC of L_hat columns and R
+rows, rigid-body input rows, FRF noise ratio, iterations, wall and CPU time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+
+import numpy as np
+
+from spatial_hinf.identification import fit_modal
+from spatial_hinf.wafer_stage import WaferStage
+
+
+def mac(a: np.ndarray, b: np.ndarray) -> float:
+    return float(abs(np.vdot(a, b)) ** 2 / (np.vdot(a, a).real * np.vdot(b, b).real))
+
+
+def run_fit_modal(frf, truth, **kw) -> dict:
+    t0, c0 = time.perf_counter(), time.process_time()
+    fit = fit_modal(frf, n_flex=6, **kw)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    m = fit.model
+    rows = []
+    for i in range(3, 9):
+        rows.append(dict(f=m.freq_hz[i], df=m.omega[i] / truth.omega[i] - 1,
+                         dz=np.diag(m.damping_matrix)[i] / (2 * m.omega[i]) / truth.zeta[i] - 1
+                         if truth.zeta is not None else np.nan,
+                         macL=mac(m.L_hat[:, i], truth.L_hat[:, i]),
+                         macR=mac(m.R[i], truth.R[i])))
+    rigid = [np.linalg.norm(m.R[i] - truth.R[i]) / np.linalg.norm(truth.R[i]) for i in range(3)]
+    return dict(rows=rows, rigid=rigid, wall=wall, cpu=cpu, noise=fit.noise_ratio,
+                err=fit.error, it=fit.iterations, conv=fit.converged, fit=fit)
+
+
+def run_sdypy(frf, truth, pol_order: int) -> dict:
+    try:
+        from sdypy import EMA
+    except ImportError as exc:
+        return dict(error=f"sdypy-EMA not installed ({exc}); pip install sdypy-EMA")
+    ny, nu = frf.H.shape[1:]
+    data = np.asarray(frf.H).reshape(frf.freq.size, ny * nu).T       # (locations, freq)
+    try:
+        t0, c0 = time.perf_counter(), time.process_time()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = EMA.Model(frf=data, freq=np.asarray(frf.freq), lower=float(frf.freq[0]),
+                              upper=float(frf.freq[-1]), pol_order_high=pol_order,
+                              frf_form="receptance")
+            model.get_poles(show_progress=False)
+            model.select_closest_poles(list(truth.freq_hz[3:]))
+            _, A = model.get_constants(method="lsfd", whose_poles="own", upper_r=True,
+                                       lower_r=True)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    except Exception as exc:  # report, do not hide
+        return dict(error=f"sdypy-EMA failed: {type(exc).__name__}: {exc}")
+    fn, xi = np.asarray(model.nat_freq), np.asarray(model.nat_xi)
+    A = np.asarray(A)[:, : fn.size].reshape(ny, nu, fn.size)
+    rows = []
+    for k in range(fn.size):
+        i = 3 + k
+        U, S, Vt = np.linalg.svd(A[:, :, k])
+        wn = np.abs(fn[k] * 2 * np.pi)
+        rows.append(dict(f=fn[k], df=wn / truth.omega[i] - 1, dz=xi[k] / truth.zeta[i] - 1,
+                         macL=mac(U[:, 0], truth.L_hat[:, i]),
+                         macR=mac(Vt[0].conj(), truth.R[i])))
+    return dict(rows=rows, wall=wall, cpu=cpu)
+
+
+def _fmt(v, spec):
+    return format(v, spec) if np.isfinite(v) else "n/a"
+
+
+def table(results: dict, truth) -> str:
+    names = list(results)
+    lines = []
+    hdr = f"{'mode':>4} {'f true [Hz]':>11} | " + " | ".join(
+        f"{n[:34]:^34}" for n in names)
+    sub = f"{'':>4} {'':>11} | " + " | ".join(
+        f"{'df [%]':>8} {'dzeta[%]':>8} {'MAC L':>7} {'MAC R':>7}" for _ in names)
+    lines += [hdr, sub, "-" * len(sub)]
+    for k in range(6):
+        cells = []
+        for n in names:
+            r = results[n]
+            if "error" in r:
+                cells.append(f"{'(not run)':^34}")
+                continue
+            row = r["rows"][k]
+            cells.append(f"{_fmt(100 * row['df'], '8.4f')} {_fmt(100 * row['dz'], '8.3f')} "
+                         f"{row['macL']:7.5f} {row['macR']:7.5f}")
+        lines.append(f"{k + 4:>4} {truth.freq_hz[3 + k]:11.2f} | " + " | ".join(cells))
+    lines.append("-" * len(sub))
+    for n in names:
+        r = results[n]
+        if "error" in r:
+            lines.append(f"{n}: {r['error']}")
+            continue
+        extra = ""
+        if "rigid" in r:
+            extra = (f", rigid rows err [%] {', '.join(f'{100 * e:.3f}' for e in r['rigid'])}"
+                     f", noise ratio {r['noise']:.3f}, rel. error {r['err']:.4f}, "
+                     f"{r['it']} LM iterations, converged {r['conv']}")
+        lines.append(f"{n}: wall {r['wall']:.2f} s, CPU {r['cpu']:.2f} s{extra}")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fit_modal (modal damping) only")
+    ap.add_argument("--pol-order", type=int, default=40, help="sdypy-EMA LSCF order")
+    args = ap.parse_args()
+    print(f"cpus: {os.cpu_count()}, load average: {os.getloadavg()}")
+    ws = WaferStage()
+    frf = ws.measure_frf(noise=0.01, seed=0)
+    truth = ws.model(6)
+    print(f"data: {frf.H.shape[2]} inputs x {frf.H.shape[1]} outputs x {frf.freq.size} lines, "
+          f"{frf.freq[0]:.0f}..{frf.freq[-1]:.0f} Hz")
+    fit_modal(frf, n_flex=6, max_iter=2)  # warm-up (imports, BLAS threads); not timed
+    results = {"fit_modal (no true values)": run_fit_modal(frf, truth)}
+    if not args.quick:
+        results[f"sdypy-EMA LSCF+LSFD (true f, order {args.pol_order})"] = run_sdypy(
+            frf, truth, args.pol_order)
+    print()
+    print(table(results, truth))
+    if not args.quick:
+        wv = WaferStage(damping_coupling=0.3)
+        frv = wv.measure_frf(noise=0.01, seed=0)
+        tv = wv.model(6)
+        print("\nnon-proportional damping (damping_coupling=0.3): undamped omega error [%]")
+        for name, kw in (("modal", {}), ("viscous", {"damping": "viscous"})):
+            r = run_fit_modal(frv, tv, **kw)
+            dfs = ", ".join(f"{100 * row['df']:+.4f}" for row in r["rows"])
+            print(f"  damping={name:8s}: {dfs}; noise ratio {r['noise']:.3f}; "
+                  f"wall {r['wall']:.1f} s, CPU {r['cpu']:.1f} s, converged {r['conv']}")
+
+
+if __name__ == "__main__":
+    main()
