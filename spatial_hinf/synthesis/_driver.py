@@ -297,20 +297,37 @@ def hinfsyn(
         if lmi_discrete:
             sc = None  # controller is already discrete
             d22 = pt.D22
-    if sc is not None:
-        try:
-            ak, bk, ck, dk = _descriptor_to_ss(ek, ak, bk, ck, dk, sc)
-        except (np.linalg.LinAlgError, ValueError):
-            raise SolverError(
-                "controller has a pole at s = 2/Ts, which has no discrete counterpart; "
-                "retry with a slightly different gamma_tol"
-            ) from None
-    else:
-        ak, bk, ck, dk = _descriptor_to_ss(ek, ak, bk, ck, dk, None)
-    # the bilinear map commutes with the constant D22 shift, so restore it last
-    ak, bk, ck, dk = _restore_d22(ak, bk, ck, dk, d22)
-    K = make_ss(ak, bk, ck, dk, P.dt)
-    cl, cert = _certify(P, K, nmeas, ncon, claimed, max(gamma_tol, 1e-6), resid)
+    def finish(ek, ak, bk, ck, dk, claimed, sc_, d22_):
+        if sc_ is not None:
+            try:
+                ak, bk, ck, dk = _descriptor_to_ss(ek, ak, bk, ck, dk, sc_)
+            except (np.linalg.LinAlgError, ValueError):
+                raise SolverError(
+                    "controller has a pole at s = 2/Ts, which has no discrete counterpart; "
+                    "retry with a slightly different gamma_tol"
+                ) from None
+        else:
+            ak, bk, ck, dk = _descriptor_to_ss(ek, ak, bk, ck, dk, None)
+        # the bilinear map commutes with the constant D22 shift, so restore it last
+        ak, bk, ck, dk = _restore_d22(ak, bk, ck, dk, d22_)
+        K = make_ss(ak, bk, ck, dk, P.dt)
+        cl, cert = _certify(P, K, nmeas, ncon, claimed, max(gamma_tol, 1e-6), resid)
+        return K, cl, cert
+
+    K, cl, cert = finish(ek, ak, bk, ck, dk, claimed, sc, d22)
+    if method == "riccati" and not cert.ok:
+        # near the optimum the central controller is ill-conditioned (E = I - YX/g^2
+        # nearly singular): back off in gamma, a bounded number of times (DESIGN trap 7)
+        for bump in (10.0 * gamma_tol, 100.0 * gamma_tol, 1e-2):
+            try:
+                o2 = riccati_continuous(work, gamma_tol=gamma_tol, regularisation=regularisation,
+                                        gamma_fixed=claimed * (1.0 + bump))
+            except InfeasibleError:
+                continue
+            K2, cl2, cert2 = finish(o2.ek, o2.ak, o2.bk, o2.ck, o2.dk, o2.gamma, sc, d22)
+            if cert2.ok:
+                K, cl, cert, claimed = K2, cl2, cert2, o2.gamma
+                break
     if not cert.ok:
         raise CertificateError(
             f"{method} controller failed verification: closed loop "

@@ -225,9 +225,13 @@ def _controller_lmi(
     d0u = np.hstack([np.zeros((p1, k)), d12])
     # congruence with X = L L^T: closed-loop coordinates L^T x make the Lyapunov matrix the
     # identity, which conditions the controller LMI far better (X itself may span 1e6)
-    lchol = np.linalg.cholesky(x)
+    evx, vx = np.linalg.eigh(x)
+    if evx[0] <= 1e-12 * evx[-1]:
+        raise SolverError("controller LMI: closed-loop Lyapunov matrix from (R, S) is not "
+                          "positive definite (R inaccurate); try another solver")
+    lchol = vx * np.sqrt(evx)  # X = L L^T
     lt = lchol.T
-    lti = sla.solve_triangular(lchol, np.eye(x.shape[0]), lower=True).T  # L^{-T}
+    lti = vx / np.sqrt(evx)  # L^{-T}
     a0 = lt @ a0 @ lti
     bb = lt @ bb
     cc = cc @ lti
@@ -237,7 +241,7 @@ def _controller_lmi(
     th = cp.Variable((k + m2, k + p2))
     # bounded controller matrices: keeps the problem compact (Clarabel otherwise fails on
     # near-degenerate X) and the realisation moderate
-    theta_max = 1e4 * max(1.0, float(np.linalg.norm(a, 2)))
+    theta_max = 1e6 * max(1.0, float(np.linalg.norm(a, 2)))
     g = cp.Variable(nonneg=True)
     if discrete:
         # [[X^-1, Acl, Bcl, 0], [Acl^T, X, 0, Ccl^T], [Bcl^T, 0, g I, Dcl^T],
@@ -343,13 +347,32 @@ def lmi_continuous(
     SolverError, InfeasibleError
         Mapped from the cvxpy status through :data:`STATUS_MAP`.
     """
+    # u and y scaling (the kernels are invariant; the controller matrices become O(1))
+    su = 1.0 / np.maximum(np.linalg.norm(np.vstack([pt.B2, pt.D12]), axis=0), 1e-300)
+    sy = 1.0 / np.maximum(np.linalg.norm(np.hstack([pt.C2, pt.D21]), axis=1), 1e-300)
+    pt = pt.replace(B2=pt.B2 * su, D12=pt.D12 * su, C2=sy[:, None] * pt.C2,
+                    D21=sy[:, None] * pt.D21)
     r, s, gopt, st1, it1 = _elimination(pt, solver, None, eps, discrete)
-    g1 = gopt * (1.0 + 0.5 * gamma_tol)
-    try:
-        r2, s2, _, st2, it2 = _elimination(pt, solver, g1, eps, discrete)
-    except (SolverError, InfeasibleError):
-        r2, s2, st2, it2 = r, s, st1, 0
-    ak, bk, ck, dk, gk, resid, st3, it3 = _controller_lmi(pt, r2, s2, solver, eps, discrete)
+    last: Exception | None = None
+    it2 = 0
+    for delta in (0.5 * gamma_tol, 5.0 * gamma_tol, 1e-2):
+        g1 = gopt * (1.0 + delta)
+        try:
+            r2, s2, _, st2, i2 = _elimination(pt, solver, g1, eps, discrete)
+            it2 += i2
+            ak, bk, ck, dk, gk, resid, st3, it3 = _controller_lmi(pt, r2, s2, solver, eps,
+                                                                  discrete)
+            break
+        except (SolverError, InfeasibleError) as exc:
+            last = exc
+    else:
+        raise SolverError(
+            f"controller reconstruction failed at back-offs up to 1e-2 ({last}); try "
+            "solver='SCS', method='riccati' or a larger gamma_tol"
+        )
+    bk = bk * sy[None, :]
+    ck = su[:, None] * ck
+    dk = su[:, None] * dk * sy[None, :]
     statuses = [st1, st2, st3]
     status = "optimal" if all(x == "optimal" for x in statuses) else "optimal_inaccurate"
     return LmiOutcome(ak, bk, ck, dk, gk, gopt, status, it1 + it2 + it3, resid)

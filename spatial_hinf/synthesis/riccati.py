@@ -234,6 +234,7 @@ def riccati_continuous(
     gamma_tol: float = 1e-4,
     regularisation: float = 1e-6,
     gamma_start: float | None = None,
+    gamma_fixed: float | None = None,
 ) -> RiccatiOutcome:
     """Glover-Doyle gamma-iteration (geometric bisection, bounded steps), continuous time.
 
@@ -248,6 +249,8 @@ def riccati_continuous(
         deficient.
     gamma_start : float, optional
         First gamma tried (e.g. a known upper bound).
+    gamma_fixed : float, optional
+        Only build the central controller at this gamma (no search).
 
     Returns
     -------
@@ -307,6 +310,11 @@ def riccati_continuous(
         iters += 1
         return _test_gamma(nz, g)
 
+    if gamma_fixed is not None:
+        sol, why = test(float(gamma_fixed))
+        if sol is None:
+            raise InfeasibleError(f"gamma = {gamma_fixed:.8g} not admissible ({why})")
+        return _finish(sol, nz, float(gamma_fixed), None, iters, regularised, alpha)
     lo = nz.d_bound
     g = gamma_start if gamma_start is not None else max(2.0 * lo, scale)
     best = None
@@ -353,13 +361,17 @@ def riccati_continuous(
             glow = mid
         else:
             hi, best = mid, sol
-    ek, ak, bk, ck, dk, x, y = best
-    # undo the frequency normalisation (E xk' = A xk + B y in the time of pt), then
-    # back to the coordinates of pt: u = tu u', y' = ty y
+    return _finish(best, nz, float(hi), glow, iters, regularised, alpha)
+
+
+def _finish(sol, nz: _Normalised, gamma: float, glow, iters: int, regularised: bool,
+            alpha: float) -> RiccatiOutcome:
+    """Undo the frequency normalisation and the u/y changes of variables."""
+    ek, ak, bk, ck, dk, x, y = sol
     ak = ak * alpha
     bk = bk * np.sqrt(alpha)
     ck = ck * np.sqrt(alpha)
     bk = bk @ nz.ty
     ck = nz.tu @ ck
     dk = nz.tu @ dk @ nz.ty
-    return RiccatiOutcome(ek, ak, bk, ck, dk, float(hi), glow, iters, regularised, x, y)
+    return RiccatiOutcome(ek, ak, bk, ck, dk, gamma, glow, iters, regularised, x, y)
