@@ -74,7 +74,8 @@ def run_sb10dd(P, nmeas, ncon, steps: int = 40):
     def attempt(gam):
         nonlocal wrong
         try:
-            _, ak, bk, ck, dk, _ = sb10dd(n, m, p, ncon, nmeas, gam, a, b, c, d)
+            out = sb10dd(n, m, p, ncon, nmeas, gam, a, b, c, d)
+            ak, bk, ck, dk = out[1:5]  # (gamma, AK, BK, CK, DK, X, Z, rcond)
         except Exception:  # noqa: BLE001 - slycot raises on INFO != 0
             return None
         K = control.StateSpace(ak, bk, ck, dk, P.dt)
@@ -149,15 +150,15 @@ def main(argv=None) -> int:
     for name, P, nm, nc in cases(args.orders):
         backends = []
         if P.nstates <= args.lmi_max_order:
-            backends += [("LMI+Clarabel", lambda: run_ours(P, nm, nc, "lmi", "CLARABEL")),
-                         ("LMI+SCS", lambda: run_ours(P, nm, nc, "lmi", "SCS"))]
-        backends.append(("Riccati", lambda: run_ours(P, nm, nc, "riccati")))
+            backends += [("LMI+Clarabel", run_ours, ("lmi", "CLARABEL")),
+                         ("LMI+SCS", run_ours, ("lmi", "SCS"))]
+        backends.append(("Riccati", run_ours, ("riccati",)))
         if P.dt:
-            backends.append(("slycot sb10dd", lambda: run_sb10dd(P, nm, nc)))
+            backends.append(("slycot sb10dd", run_sb10dd, ()))
         else:
-            backends.append(("control.hinfsyn", lambda: run_control(P, nm, nc)))
-        for bname, fn in backends:
-            res = fn()
+            backends.append(("control.hinfsyn", run_control, ()))
+        for bname, fn, extra in backends:
+            res = fn(P, nm, nc, *extra)
             res.update(plant=name, backend=bname, n=P.nstates)
             rows.append(res)
             g = "-" if res["gamma"] is None else f"{res['gamma']:.8g}"
