@@ -34,6 +34,7 @@ import os
 from concurrent.futures import ThreadPoolExecutor
 
 import matplotlib.pyplot as plt
+import matplotlib.ticker as ticker
 import numpy as np
 
 from spatial_hinf.feedforward import design_global_feedforward
@@ -120,6 +121,11 @@ ax2.set_xlabel(r"certified $\gamma$ (own weights)")
 ax2.set_ylabel(r"peak $|e_z|$ [nm]")
 ax2.set_xscale("log")
 ax2.set_yscale("log")
+plain = ticker.FuncFormatter(lambda v, _: f"{v:g}")
+for axis in (ax1.yaxis, ax2.xaxis, ax2.yaxis):
+    axis.set_major_formatter(plain)
+    axis.set_minor_locator(ticker.LogLocator(subs=(2.0, 5.0)))
+    axis.set_minor_formatter(plain)
 for ax in (ax1, ax2):
     ax.grid(True, which="both", alpha=0.3)
 ax1.legend(fontsize=7)
