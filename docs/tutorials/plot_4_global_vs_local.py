@@ -182,3 +182,11 @@ for kind, sim in sims.items():
     top = np.argsort(peaks)[::-1][:4]
     print(f"{kind:>6}: largest flexible contributions "
           + ", ".join(f"flexible mode {i + 1} ({1e9 * peaks[i]:.1f} nm)" for i in top))
+
+# %%
+# The whole study in one call
+# ---------------------------
+# Everything above, starting from a *noisy measurement* instead of the exact
+# design model (identification, shape completion, both designs, the closed-loop
+# runs, the floor, the paper's Figs. 8-12 and a Markdown report), is what
+# ``spatial-hinf demo --out DIR`` (``make demo``) runs.
