@@ -171,6 +171,7 @@ KNOWN_VIOLATIONS: dict[str, str] = {
     "spatial_hinf.shapes.beam_function": "cites nothing",
     "spatial_hinf.plant.coprime_factors": "cites nothing",
     "spatial_hinf.plant.delay": "cites nothing",
+    "spatial_hinf.plant.lowpass2": "validates (raises InputError), no Raises section",
     "spatial_hinf.plant.relative_degree": "raises, no Raises section; cites nothing",
     "spatial_hinf.plant.tracking_plant": "raises, no Raises section",
     "spatial_hinf.feedforward.load_design": "cites nothing",
@@ -244,7 +245,17 @@ def _raises(obj) -> bool:
         for node in ast.walk(body):
             if isinstance(node, ast.Raise):
                 return True
+            # the shared validation helpers raise InputError on bad arguments
+            if isinstance(node, ast.Call):
+                f = node.func
+                name = f.id if isinstance(f, ast.Name) else getattr(f, "attr", "")
+                if name in _RAISING_HELPERS:
+                    return True
     return False
+
+
+#: Helpers of ``spatial_hinf._validate`` that raise :class:`InputError`.
+_RAISING_HELPERS = {"as_array", "as_points", "check_positive"}
 
 
 def _violations(key: str, obj) -> list[str]:
