@@ -107,6 +107,30 @@ def test_dask_local_cluster_matches(reference):
     np.testing.assert_allclose(_values(res_exec), _values(reference), rtol=1e-12)
 
 
+def random_draw(x: int) -> float:
+    """An impure design function: equal points must still be evaluated separately."""
+    return float(np.random.default_rng().random())
+
+
+def test_dask_in_process_cluster_matches(reference):
+    """>= 50 points on a LocalCluster with thread workers (no process start-up, default run)."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None, silence_logs=40) as cluster, \
+            distributed.Client(cluster) as client:
+        grid = [dict(p) for p in _points(GRID)]
+        grid.insert(3, {"thickness": 0.0, "lx": 0.46})  # one bad point
+        res = sweep(plate_modes, grid, executor=client)
+        twice = sweep(random_draw, [{"x": 1}, {"x": 1}], executor=client)
+    assert "Client" in res.executor and len(res) == 51
+    assert [r["ok"] for r in res.records].count(False) == 1 and not res.records[3]["ok"]
+    assert res.records[3]["error"].startswith("InputError: thickness")
+    good = SweepResult(res.records[:3] + res.records[4:])
+    np.testing.assert_allclose(_values(good), _values(reference), rtol=1e-12)
+    # submitted with pure=False: two evaluations, not one shared task
+    assert twice.ok and twice.records[0]["value"] != twice.records[1]["value"]
+
+
 def _package_file() -> str:
     import spatial_hinf
 
