@@ -645,8 +645,28 @@ def _balance(st: _State) -> None:
             st.R[-st.wf.size + i] /= c
 
 
+def _solve_arrow(A: np.ndarray, B: np.ndarray, ng: int, ny: int, nl: int) -> np.ndarray:
+    """Solve ``A X = B`` for the block-arrow normal matrix (global + per-output blocks).
+
+    The per-output blocks are eliminated (Schur complement): that is the variable
+    projection of the output-local parameters, at a cost linear in ``n_out``.
+    """
+    Agg = A[:ng, :ng]
+    Agl = A[:ng, ng:].reshape(ng, ny, nl).transpose(1, 0, 2)          # (o, g, l)
+    All = np.stack([A[ng + o * nl:ng + (o + 1) * nl, ng + o * nl:ng + (o + 1) * nl]
+                    for o in range(ny)])                                # (o, l, l)
+    Bg, Bl = B[:ng], B[ng:].reshape(ny, nl, -1)                         # (g, k), (o, l, k)
+    rhs = np.concatenate([Agl.transpose(0, 2, 1), Bl], axis=2)          # (o, l, g + k)
+    X = np.linalg.solve(All, rhs)
+    Y, Z = X[:, :, :ng], X[:, :, ng:]
+    S = Agg - np.einsum("ogl,olh->gh", Agl, Y)
+    xg = np.linalg.solve(S, Bg - np.einsum("ogl,olk->gk", Agl, Z))
+    xl = Z - np.einsum("olg,gk->olk", Y, xg)
+    return np.vstack([xg, xl.reshape(ny * nl, -1)])
+
+
 def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
-                         ftol: float = 1e-9) -> tuple[_State, int, bool, float]:
+                         ftol: float = 1e-7) -> tuple[_State, int, bool, float]:
     """Bounded Levenberg-Marquardt with Marquardt (diagonal) scaling."""
     st = st.copy()
     _balance(st)
@@ -662,13 +682,21 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
         A = JTJ / d[:, None] / d[None, :]
         gs = g / d
         Z = prob.gauge(st) * d[:, None]
-        if Z.shape[1]:   # suppress steps along the scale ambiguities (g @ Z = 0 for modal)
-            Z /= np.maximum(np.linalg.norm(Z, axis=0), 1e-300)
-            A = A + 1e3 * (Z @ Z.T)
+        # suppress steps along the scale ambiguities (g @ Z = 0 for modal damping) with a
+        # penalty 1e3 Z Z^T, applied by the Woodbury identity to keep the arrow structure
+        Z *= np.sqrt(1e3) / np.maximum(np.linalg.norm(Z, axis=0), 1e-300)
         accepted = False
         for _ in range(30):
             try:
-                step = np.linalg.solve(A + lam_lm * np.eye(A.shape[0]), gs)
+                Ad = A + lam_lm * np.eye(A.shape[0])
+                X = _solve_arrow(Ad, np.column_stack([gs, Z]), prob.n_glob, prob.ny,
+                                 prob.n_loc)
+                step, KZ = X[:, 0], X[:, 1:]
+                if Z.shape[1]:
+                    step = step - KZ @ np.linalg.solve(np.eye(Z.shape[1]) + Z.T @ KZ,
+                                                       Z.T @ step)
+                if not np.all(np.isfinite(step)):
+                    raise np.linalg.LinAlgError("non-finite step")
             except np.linalg.LinAlgError:
                 lam_lm *= nu_lm
                 nu_lm *= 2
@@ -684,7 +712,7 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
             elif ok:
                 ok = np.all(np.diag(trial.Dm) >= 0)
             c_new = prob.cost(trial) if ok else np.inf
-            pred = float(2 * step @ gs - step @ (A @ step))
+            pred = float(2 * step @ gs - step @ (A @ step) - np.sum((Z.T @ step) ** 2))
             rho = (cost - c_new) / pred if pred > 0 else -1.0
             if ok and c_new < cost:
                 accepted = True
