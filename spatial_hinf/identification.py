@@ -2,20 +2,31 @@
 
 Model per frequency line ``omega_k`` (DESIGN.md section 4)::
 
-    H(omega_k) = L_hat (Omega^2 - omega_k^2 I + j omega_k D_m)^{-1} R  +  D_res
+    H(omega_k) = L_hat (Omega^2 - omega_k^2 I + j omega_k D_m)^{-1} R  +  H_up(omega_k)
 
 with ``n_rigid`` rigid-body modes at ``omega = 0`` enforced a priori (their
 response is ``-1/omega^2``), ``D_m`` modal (``diag(2 zeta_i omega_i)``) or a full
-symmetric viscous matrix on the flexible block, and ``D_res`` an optional real
-*upper residual* (one constant per channel) that absorbs the quasi-static response
-of the modes above the band. ``D_res`` is part of the fit, not of the returned
-:class:`~spatial_hinf.modal.ModalModel` (it is reported in :attr:`ModalFit.residual`).
+symmetric viscous matrix on the flexible block, and ``H_up`` an *upper residual*
+for the modes above the band, which is part of the fit but not of the returned
+:class:`~spatial_hinf.modal.ModalModel` (it is reported in :class:`ModalFit`):
+
+- ``residual="constant"``: ``H_up = D_res``, a real constant per channel (the
+  textbook upper residual: the quasi-static response of far-away modes);
+- ``residual="pseudo-mode"`` (default): ``D_res + sum_u A_u g_u(omega)`` with
+  ``n_upper`` damped pseudo-modes ``g_u = 1/(w_u^2 - w^2 + j w d_u)`` above the band
+  (``w_u`` and ``d_u`` estimated, constrained above the top line) with *full-rank*
+  real residue matrices ``A_u``. Measured on the benchmark, whose band ends at
+  2170 Hz with the 7th and 8th modes at 2296 and 2382 Hz: the truncated truth
+  alone leaves a weighted cost of 2.5e5, a constant residual 2.4e4 and biases the
+  fit (rigid rows 4 % off, MAC 0.9945, noise ratio 18); one pseudo-mode gives
+  noise ratio 1.93, two give 1.06 with every criterion met (three: 1.002 but the
+  pseudo-modes become poorly determined and the iteration slow).
 
 Algorithm
 ---------
 1. **Start values from the data alone.** Poles from the peaks of the complex mode
-   indicator function (largest singular value of ``H`` per line) with half-power
-   damping; residues by a weighted least-squares frequency-domain (LSFD) fit on
+   indicator function (the largest singular values of ``H`` per line) with
+   half-power damping; residues by a weighted least-squares frequency-domain (LSFD) fit on
    that pole basis (one small real normal equation per channel); a rank-1 SVD of
    each flexible residue gives ``l_i r_i^T``, a least-squares fit of the rigid
    residue on the affine shapes gives the rigid input rows.
@@ -25,16 +36,20 @@ Algorithm
    ``G(s) = sum_r v_r v_r^T / (a_r (s - lambda_r))``, and every derivative of
    ``H`` with respect to a parameter is, by partial fractions, a combination of the
    ``4 n_flex + 2`` functions ``1/(s - lambda_r)``, ``1/(s - lambda_r)^2``,
-   ``-1/omega^2`` and ``1``. Hence the Gauss-Newton matrix ``J^T W J`` is
-   assembled from per-channel *moment matrices* of these functions, at a cost of
+   ``-1/omega^2`` and ``1`` (plus ``g_u`` and its two derivatives per pseudo-mode).
+   Hence the Gauss-Newton matrix ``J^T W J`` is assembled from per-channel
+   *moment matrices* of these functions, at a cost of
    ``O(n_freq n_out n_in (4 n_flex)^2)`` per iteration and without ever forming
-   the ``(2 n_freq n_out n_in) x n_par`` Jacobian. The ``L_hat`` rows and
-   ``D_res`` rows are local to one output: the normal matrix is block-arrow
+   the ``(2 n_freq n_out n_in) x n_par`` Jacobian. The ``L_hat`` rows and the
+   residual rows are local to one output: the normal matrix is block-arrow
    shaped, and eliminating those blocks is exactly the variable projection of
    Golub & Pereyra (1973) in its Gauss-Newton (Kaufman) form -- the outputs enter
    only through one shared small system, so the cost is linear in ``n_out``.
    ``scipy.optimize.least_squares`` is not used because it needs the explicit
-   Jacobian (about 1.3 M x 560 entries for the benchmark).
+   Jacobian (about 1.3 M x 1100 entries for the benchmark). The per-mode scale
+   ambiguity ``l_i r_i^T`` is removed by a penalty on the exact null directions
+   (Woodbury update of the Schur solve) and a cost-neutral rebalancing after each
+   step; iterations are capped by ``max_iter``.
 
 Weights: ``"relative"`` divides each entry by the measured ``|H|`` (the error is
 a relative error per entry); ``"variance"`` divides by the noise standard
@@ -790,10 +805,14 @@ def fit_modal(
     center : array_like (2,), optional
         Reference point of the affine rigid shapes (default: centre of the bounding
         box of ``frf.output_xy``).
-    residual : {"constant", "none"}
-        Upper residual: a real constant per channel fitted alongside (absorbs modes
-        above the band; not part of the returned model, see
-        :attr:`ModalFit.residual`).
+    residual : {"pseudo-mode", "constant", "none"}
+        Upper residual fitted alongside, not part of the returned model (see the
+        module docstring): ``"pseudo-mode"`` = real constant per channel plus
+        ``n_upper`` damped pseudo-modes above the band with full-rank residues;
+        ``"constant"`` = the constant only; ``"none"``.
+    n_upper : int
+        Number of pseudo-modes for ``residual="pseudo-mode"`` (default 2). In the
+        viscous stage their poles are kept from the modal stage.
     max_iter : int
         Cap on Levenberg-Marquardt iterations per stage.
 
