@@ -62,7 +62,8 @@ def make_ss(a: Any, b: Any, c: Any, d: Any, dt: Any) -> control.StateSpace:
     """Build a ``control.StateSpace`` without any state removal, also for zero states."""
     d = np.atleast_2d(np.asarray(d, dtype=float))
     p, m = d.shape
-    a = np.asarray(a, dtype=float).reshape(-1, int(np.sqrt(np.size(a))) if np.size(a) else 0)
+    n_a = int(round(np.sqrt(np.size(a))))
+    a = np.asarray(a, dtype=float).reshape(n_a, n_a)
     n = a.shape[0]
     b = np.asarray(b, dtype=float).reshape(n, m)
     c = np.asarray(c, dtype=float).reshape(p, n)

@@ -230,6 +230,11 @@ def hinfsyn(
 
     from .assumptions import infeasibility_hint
 
+    # necessary conditions first (PBH): no stabilising controller exists otherwise, and an
+    # SDP solver tends to report a numerical failure instead of infeasibility
+    hint = infeasibility_hint(P, nmeas, ncon)
+    if hint:
+        raise InfeasibleError(f"no internally stabilising controller exists: {hint}")
     pt = partition(P, nmeas, ncon)
     ptc, sc = _to_continuous(pt)
     d22 = ptc.D22.copy()
