@@ -74,15 +74,17 @@ def plot_frf_fit(fit: Any, frf: FrequencyResponse,
                       label=f"{lab} measured")
         ax_m.semilogx(f, 20 * np.log10(np.abs(Hf[:, o, i])), "--", color=c, lw=1.2,
                       label=f"{lab} fit")
-        ax_p.semilogx(f, np.degrees(np.angle(frf.H[:, o, i])), color=c, lw=0.8, alpha=0.6)
-        ax_p.semilogx(f, np.degrees(np.angle(Hf[:, o, i])), "--", color=c, lw=1.2)
+        ph_m = np.degrees(np.unwrap(np.angle(frf.H[:, o, i])))
+        ph_f = np.degrees(np.unwrap(np.angle(Hf[:, o, i])))
+        ph_f += 360.0 * np.round((ph_m[0] - ph_f[0]) / 360.0)   # same branch at the start
+        ax_p.semilogx(f, ph_m, color=c, lw=0.8, alpha=0.6)
+        ax_p.semilogx(f, ph_f, "--", color=c, lw=1.2)
     ax_m.set_ylabel("magnitude [dB re 1 m/N]")
     ax_m.set_title(f"measured vs fitted FRF (relative error {fit.error:.3g})")
     ax_m.legend(fontsize=8, ncol=2)
     ax_m.grid(True, which="both", alpha=0.3)
-    ax_p.set_ylabel("phase [deg]")
+    ax_p.set_ylabel("phase [deg] (unwrapped)")
     ax_p.set_xlabel("frequency [Hz]")
-    ax_p.set_yticks([-180, -90, 0, 90, 180])
     ax_p.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     return fig
