@@ -105,9 +105,6 @@ def _sym(e: Any) -> Any:
 def _solve(prob: cp.Problem, solver: str, stage: str) -> tuple[str, int]:
     try:
         prob.solve(solver=solver)
-        import os
-        if os.environ.get("SHINF_DEBUG"):
-            print("solve", prob.solver_stats.solve_time, prob.compilation_time)
     except cp.error.SolverError as exc:
         raise SolverError(
             f"{stage}: cvxpy solver {solver} failed ({exc}); try solver='SCS' or 'CLARABEL', "
@@ -239,9 +236,9 @@ def _controller_lmi(
     c0z = c0z @ lti
     x = np.eye(x.shape[0])
     th = cp.Variable((k + m2, k + p2))
-    # bounded controller matrices: keeps the problem compact (Clarabel otherwise fails on
-    # near-degenerate X) and the realisation moderate
-    theta_max = 1e6 * max(1.0, float(np.linalg.norm(a, 2)))
+    # a tiny penalty on ||Theta||_F selects a moderate realisation and keeps the conic
+    # problem bounded (measured: without it Clarabel fails on near-degenerate X)
+    theta_weight = 1e-8
     g = cp.Variable(nonneg=True)
     if discrete:
         # [[X^-1, Acl, Bcl, 0], [Acl^T, X, 0, Ccl^T], [Bcl^T, 0, g I, Dcl^T],
@@ -274,8 +271,8 @@ def _controller_lmi(
             bmat = staticmethod(cp.bmat)
 
         nb = 4 * n + m1 + p1
-        prob = cp.Problem(cp.Minimize(g), [_sym(brl(th, g, _Cp)) >> eps * np.eye(nb),
-                                           cp.norm(th, "fro") <= theta_max])
+        prob = cp.Problem(cp.Minimize(g + theta_weight * cp.norm(th, "fro")),
+                          [_sym(brl(th, g, _Cp)) >> 0])
         status, it = _solve(prob, solver, "controller LMI")
         thv = np.array(th.value)
         gv = float(g.value)
@@ -293,9 +290,8 @@ def _controller_lmi(
                 [ccl, dcl, -g * np.eye(p1)],
             ]
         )
-        nb = 2 * n + m1 + p1
-        prob = cp.Problem(cp.Minimize(g), [_sym(big) << -eps * np.eye(nb),
-                                           cp.norm(th, "fro") <= theta_max])
+        prob = cp.Problem(cp.Minimize(g + theta_weight * cp.norm(th, "fro")),
+                          [_sym(big) << 0])
         status, it = _solve(prob, solver, "controller LMI")
         thv = np.array(th.value)
         gv = float(g.value)
@@ -355,11 +351,17 @@ def lmi_continuous(
     r, s, gopt, st1, it1 = _elimination(pt, solver, None, eps, discrete)
     last: Exception | None = None
     it2 = 0
-    for delta in (0.5 * gamma_tol, 5.0 * gamma_tol, 1e-2):
-        g1 = gopt * (1.0 + delta)
+    st2 = st1
+    # first directly from the optimal (R, S); if that fails, from centred (R, S) at
+    # increasing back-offs (bounded)
+    for delta in (0.0, 0.5 * gamma_tol, 5.0 * gamma_tol, 1e-2):
         try:
-            r2, s2, _, st2, i2 = _elimination(pt, solver, g1, eps, discrete)
-            it2 += i2
+            if delta == 0.0:
+                r2, s2 = r, s
+            else:
+                r2, s2, _, st2, i2 = _elimination(pt, solver, gopt * (1.0 + delta), eps,
+                                                  discrete)
+                it2 += i2
             ak, bk, ck, dk, gk, resid, st3, it3 = _controller_lmi(pt, r2, s2, solver, eps,
                                                                   discrete)
             break
