@@ -24,23 +24,40 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
-import warnings
+import sys
 
-import numpy as np
+# BLAS threads must be fixed before numpy is imported. On a shared 2-core machine a
+# multi-threaded OpenBLAS spin-waits on its small GEMMs; "--threads N" (default 1)
+# sets OPENBLAS_NUM_THREADS / OMP_NUM_THREADS unless they are already set.
+if "--threads" in sys.argv:
+    _nt = sys.argv[sys.argv.index("--threads") + 1]
+else:
+    _nt = "1"
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_var, _nt)
 
-from spatial_hinf.identification import fit_modal
-from spatial_hinf.wafer_stage import WaferStage
+import time  # noqa: E402
+import warnings  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from spatial_hinf.identification import fit_modal  # noqa: E402
+from spatial_hinf.wafer_stage import WaferStage  # noqa: E402
 
 
 def mac(a: np.ndarray, b: np.ndarray) -> float:
     return float(abs(np.vdot(a, b)) ** 2 / (np.vdot(a, a).real * np.vdot(b, b).real))
 
 
-def run_fit_modal(frf, truth, **kw) -> dict:
-    t0, c0 = time.perf_counter(), time.process_time()
-    fit = fit_modal(frf, n_flex=6, **kw)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+def run_fit_modal(frf, truth, repeat: int = 1, **kw) -> dict:
+    walls, cpus = [], []
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fit = fit_modal(frf, n_flex=6, **kw)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    k = int(np.argmin(walls))
+    wall, cpu = walls[k], cpus[k]
     m = fit.model
     rows = []
     for i in range(3, 9):
@@ -51,7 +68,8 @@ def run_fit_modal(frf, truth, **kw) -> dict:
                          macR=mac(m.R[i], truth.R[i])))
     rigid = [np.linalg.norm(m.R[i] - truth.R[i]) / np.linalg.norm(truth.R[i]) for i in range(3)]
     return dict(rows=rows, rigid=rigid, wall=wall, cpu=cpu, noise=fit.noise_ratio,
-                err=fit.error, it=fit.iterations, conv=fit.converged, fit=fit)
+                err=fit.error, it=fit.iterations, conv=fit.converged, fit=fit,
+                walls=walls)
 
 
 def run_sdypy(frf, truth, pol_order: int) -> dict:
@@ -122,7 +140,11 @@ def table(results: dict, truth) -> str:
             extra = (f", rigid rows err [%] {', '.join(f'{100 * e:.3f}' for e in r['rigid'])}"
                      f", noise ratio {r['noise']:.3f}, rel. error {r['err']:.4f}, "
                      f"{r['it']} LM iterations, converged {r['conv']}")
-        lines.append(f"{n}: wall {r['wall']:.2f} s, CPU {r['cpu']:.2f} s{extra}")
+        rep = ""
+        if len(r.get("walls", [])) > 1:
+            rep = f" (best of {len(r['walls'])}: " + ", ".join(
+                f"{w:.2f}" for w in r["walls"]) + " s)"
+        lines.append(f"{n}: wall {r['wall']:.2f} s{rep}, CPU {r['cpu']:.2f} s{extra}")
     return "\n".join(lines)
 
 
@@ -130,17 +152,21 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fit_modal (modal damping) only")
     ap.add_argument("--pol-order", type=int, default=40, help="sdypy-EMA LSCF order")
+    ap.add_argument("--threads", default="1", help="BLAS threads (default 1, see top)")
+    ap.add_argument("--repeat", type=int, default=3, help="timing repeats (best is shown)")
     args = ap.parse_args()
-    print(f"cpus: {os.cpu_count()}, load average: {os.getloadavg()}")
+    load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
+    print(f"cpus: {os.cpu_count()}, load average: {load}, "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
     ws = WaferStage()
     frf = ws.measure_frf(noise=0.01, seed=0)
     truth = ws.model(6)
     print(f"data: {frf.H.shape[2]} inputs x {frf.H.shape[1]} outputs x {frf.freq.size} lines, "
           f"{frf.freq[0]:.0f}..{frf.freq[-1]:.0f} Hz")
     fit_modal(frf, n_flex=6, max_iter=2)  # warm-up (imports, BLAS threads); not timed
-    results = {"fit_modal (no true values)": run_fit_modal(frf, truth)}
+    results = {"fit_modal (no true values)": run_fit_modal(frf, truth, repeat=args.repeat)}
     if not args.quick:
-        results[f"sdypy-EMA LSCF+LSFD (true f, order {args.pol_order})"] = run_sdypy(
+        results[f"sdypy-EMA LSCF+LSFD, true f, p={args.pol_order}"] = run_sdypy(
             frf, truth, args.pol_order)
     print()
     print(table(results, truth))

@@ -882,7 +882,8 @@ def fit_modal(
                        f"{freq_all[-1]:.6g}] Hz", fr.tolist())
         sel = np.flatnonzero((freq_all >= fr[0]) & (freq_all <= fr[1]))
     ny, nu = H_all.shape[1], H_all.shape[2]
-    n_unknown_per_out = nf + (nr if not affine else 0) + (nu if residual == "constant" else 0)
+    n_unknown_per_out = (nf + (nr if not affine else 0)
+                         + (nu * (1 + n_pm) if residual != "none" else 0))
     if sel.size * nu < n_unknown_per_out + 2 * nf or sel.size < 2 * nf + 2:
         raise fail("freq_range", f"enough lines for {nf} flexible modes", f"{sel.size} lines")
     freq = freq_all[sel]
