@@ -270,7 +270,6 @@ def _controller_lmi(
             zeros = staticmethod(np.zeros)
             bmat = staticmethod(cp.bmat)
 
-        nb = 4 * n + m1 + p1
         prob = cp.Problem(cp.Minimize(g + theta_weight * cp.norm(th, "fro")),
                           [_sym(brl(th, g, _Cp)) >> 0])
         status, it = _solve(prob, solver, "controller LMI")
