@@ -299,3 +299,19 @@ def test_bad_init(small_frf):
 def test_not_a_frequency_response():
     with pytest.raises(InputError, match="frf"):
         fit_modal(np.zeros((3, 2, 2)), n_flex=1)
+
+
+def test_center_override_changes_only_the_rigid_coordinates():
+    """``center=`` moves the tilt axes: rigid rows change, the fitted FRF does not."""
+    true = _small_model(seed=4)
+    frf = _frf(true, n_lines=400)
+    a = fit_modal(frf, n_flex=3, residual="none")
+    c = np.asarray(a.center) + [0.05, -0.02]
+    b = fit_modal(frf, n_flex=3, residual="none", center=c)
+    np.testing.assert_allclose(b.center, c)
+    np.testing.assert_allclose(b.model.L_hat[:, 1:3], frf.output_xy - c, atol=1e-14)
+    assert np.abs(b.model.R[0] - a.model.R[0]).max() > 1e-6 * np.abs(a.model.R[0]).max()
+    np.testing.assert_allclose(b.model.frf(frf.freq), a.model.frf(frf.freq), rtol=0,
+                               atol=1e-9 * np.abs(frf.H).max())
+    with pytest.raises(InputError, match="center"):
+        fit_modal(frf, n_flex=3, center=[0.1])
