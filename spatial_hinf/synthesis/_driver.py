@@ -67,24 +67,43 @@ def _to_continuous(pt: Partition) -> tuple[Partition, float | None]:
 
 
 def _gramian_scaling(pt: Partition, ak, bk, ck, dk, reg: float = 1e-6) -> Partition | None:
-    """State coordinates in which a near-optimal closed loop has unit Gramian (plant block)."""
+    """Closed-loop balanced state coordinates of a near-optimal (Riccati) closed loop.
+
+    With the plant blocks ``Wc``, ``Wo`` of the closed-loop controllability and
+    observability Gramians (regularised by ``reg`` times their largest eigenvalue),
+    ``x = T x~`` makes both equal and diagonal (Moore's balancing), so that ``R`` and
+    ``S`` of the elimination LMI are balanced too. (Balancing with ``Wc`` alone, as first
+    measured, leaves ``C1`` huge when the reference weight spans 1e6.)
+    """
     n = pt.n
     acl = np.block([[pt.A + pt.B2 @ dk @ pt.C2, pt.B2 @ ck], [bk @ pt.C2, ak]])
     bcl = np.vstack([pt.B1 + pt.B2 @ dk @ pt.D21, bk @ pt.D21])
+    ccl = np.hstack([pt.C1 + pt.D12 @ dk @ pt.C2, pt.D12 @ ck])
     if np.max(np.linalg.eigvals(acl).real) >= 0:
         return None
     try:
-        w = sla.solve_continuous_lyapunov(acl, -bcl @ bcl.T)[:n, :n]
+        wc = sla.solve_continuous_lyapunov(acl, -bcl @ bcl.T)[:n, :n]
+        wo = sla.solve_continuous_lyapunov(acl.T, -ccl.T @ ccl)[:n, :n]
     except (np.linalg.LinAlgError, ValueError):
         return None
-    w = 0.5 * (w + w.T)
-    lam = np.linalg.eigvalsh(w)
-    w = w + reg * max(float(lam[-1]), 1e-300) * np.eye(n)
+    return _balanced(pt, wc, wo, reg)
+
+
+def _balanced(pt: Partition, wc: np.ndarray, wo: np.ndarray, reg: float) -> Partition | None:
+    n = pt.n
+    mats = []
+    for w in (wc, wo):
+        w = 0.5 * (w + w.T)
+        lam = np.linalg.eigvalsh(w)
+        mats.append(w + reg * max(float(lam[-1]), 1e-300) * np.eye(n))
     try:
-        t = np.linalg.cholesky(w)
+        lc = np.linalg.cholesky(mats[0])
+        lo = np.linalg.cholesky(mats[1])
     except np.linalg.LinAlgError:
         return None
-    ti = sla.solve_triangular(t, np.eye(n), lower=True)
+    u, sv, vt = np.linalg.svd(lo.T @ lc)
+    t = lc @ vt.T / np.sqrt(sv)
+    ti = (u / np.sqrt(sv)).T @ lo.T
     return _similarity(pt, t, ti)
 
 
@@ -96,16 +115,10 @@ def _gramian_scaling_discrete(P, base: Partition, K, nmeas, ncon, reg: float = 1
     bcl = np.asarray(cl.B, dtype=float)
     if spectral_bound(acl, True) >= 1.0:
         return None
-    w = sla.solve_discrete_lyapunov(acl, bcl @ bcl.T)[:n, :n]
-    w = 0.5 * (w + w.T)
-    lam = np.linalg.eigvalsh(w)
-    w = w + reg * max(float(lam[-1]), 1e-300) * np.eye(n)
-    try:
-        t = np.linalg.cholesky(w)
-    except np.linalg.LinAlgError:
-        return None
-    ti = sla.solve_triangular(t, np.eye(n), lower=True)
-    return _similarity(base, t, ti)
+    ccl = np.asarray(cl.C, dtype=float)
+    wc = sla.solve_discrete_lyapunov(acl, bcl @ bcl.T)[:n, :n]
+    wo = sla.solve_discrete_lyapunov(acl.T, ccl.T @ ccl)[:n, :n]
+    return _balanced(base, wc, wo, reg)
 
 
 def _scale_z(pt: Partition, g0: float) -> Partition:
