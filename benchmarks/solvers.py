@@ -138,9 +138,11 @@ def cases(orders):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=None)
-    ap.add_argument("--orders", type=int, nargs="*", default=[5, 10, 20, 30, 60])
+    ap.add_argument("--orders", type=int, nargs="*", default=[5, 10, 20, 60])
     ap.add_argument("--lmi-max-order", type=int, default=30,
-                    help="skip the LMI back-ends above this order (cost grows like n^6)")
+                    help="skip LMI+Clarabel above this order (cost grows like n^6)")
+    ap.add_argument("--scs-max-order", type=int, default=10,
+                    help="skip LMI+SCS above this order (measured 177 s at n = 20)")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     rows = []
@@ -150,8 +152,9 @@ def main(argv=None) -> int:
     for name, P, nm, nc in cases(args.orders):
         backends = []
         if P.nstates <= args.lmi_max_order:
-            backends += [("LMI+Clarabel", run_ours, ("lmi", "CLARABEL")),
-                         ("LMI+SCS", run_ours, ("lmi", "SCS"))]
+            backends.append(("LMI+Clarabel", run_ours, ("lmi", "CLARABEL")))
+        if P.nstates <= args.scs_max_order or "flexible" in name:
+            backends.append(("LMI+SCS", run_ours, ("lmi", "SCS")))
         backends.append(("Riccati", run_ours, ("riccati",)))
         if P.dt:
             backends.append(("slycot sb10dd", run_sb10dd, ()))
