@@ -102,6 +102,14 @@ for method in ("riccati", "lmi"):
           f"{cert.gamma_claimed:.5f} (1 + {cert.tol:g}): {cert.ok}")
 
 # %%
+# Two things to read in these lines. The Riccati bisection brackets the optimum
+# (its lower bound is the largest rejected gamma level); the LMI's "lower
+# bound" is the optimum of the elimination LMIs and holds only up to the SDP
+# solver's tolerance, so it can sit slightly *above* the true optimum. And the
+# spectral radius matters beyond "stable": a near-optimal controller may put a
+# closed-loop pole close to the unit circle (here the Riccati one), which is
+# why the certificate reports the number rather than a yes/no.
+#
 # The certificate is not a formality. Recompute it by hand for every
 # controller, and see what a slightly wrong controller -- the same gains scaled
 # by 5 % -- would have done: the norm bound no longer holds, or the loop is
