@@ -1008,6 +1008,12 @@ def _finish(prob: _Problem, st: _State, frf: FrequencyResponse, iters: int, conv
                             zeta=0.0 if rig else float(zeta_f[i - nr]),
                             error_without=e_wo, contribution=e_wo - error,
                             energy=float(en_share[i])))
+    weak = [r.mode for r in rows if r.kind == "flexible" and r.contribution < 0.05 * error]
+    if weak:
+        warnings.warn(f"fit_modal: flexible mode(s) {weak} barely improve the fit "
+                      "(dropping one raises the error by < 5 %): possibly spurious; try a "
+                      "smaller n_flex, a different freq_range or init=", RuntimeWarning,
+                      stacklevel=3)
     res = readonly(st.Dres.copy()) if prob.use_res else None
     upm = np.column_stack([st.pm[:, 0] / (2 * np.pi), st.pm[:, 1] / (2 * st.pm[:, 0])]) \
         if prob.n_pm else np.zeros((0, 2))

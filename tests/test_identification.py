@@ -315,3 +315,13 @@ def test_center_override_changes_only_the_rigid_coordinates():
                                atol=1e-9 * np.abs(frf.H).max())
     with pytest.raises(InputError, match="center"):
         fit_modal(frf, n_flex=3, center=[0.1])
+
+
+def test_spurious_mode_warns():
+    """A mode the data do not support is reported, not silently returned."""
+    true = _small_model(seed=6)
+    frf = _frf(true, n_lines=400)
+    om = np.sort(np.concatenate([true.omega[3:], [true.omega[4] * 1.17]]))
+    with pytest.warns(RuntimeWarning, match="possibly spurious"):
+        fit_modal(frf, n_flex=4, residual="none",
+                  init={"omega": om, "zeta": np.full(4, 0.01)}, max_iter=30)
