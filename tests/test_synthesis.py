@@ -107,9 +107,9 @@ def _run_random(seeds) -> dict:
             got[method] = r.gamma
         if len(got) == 2:
             stats["both"] += 1
-            rel = abs(got["lmi"] - got["riccati"]) / min(got.values())
+            rel = abs(got["lmi"] - got["riccati"]) / max(min(got.values()), 1e-8)
             stats["worst"] = max(stats["worst"], rel)
-            if rel <= 1e-4:
+            if rel <= 1e-4 or abs(got["lmi"] - got["riccati"]) <= 1e-8:
                 stats["agree"] += 1
             else:
                 stats["disagree"].append((seed, got["riccati"], got["lmi"]))

@@ -353,6 +353,8 @@ def hinfsyn(
             f" recomputed norm {cert.norm:.8g} vs claimed {claimed:.8g} (tol {gamma_tol:g}); "
             "try the other method, a different solver or a larger gamma_tol"
         )
+    if glow is not None and not glow <= cert.norm * (1 + 1e-9):
+        glow = None  # a numerically false rejection (e.g. gamma_opt = 0): no valid bound
     return HinfResult(
         K=K,
         gamma=cert.norm,

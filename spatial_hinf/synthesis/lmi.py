@@ -238,7 +238,7 @@ def _controller_lmi(
     th = cp.Variable((k + m2, k + p2))
     # a tiny penalty on ||Theta||_F selects a moderate realisation and keeps the conic
     # problem bounded (measured: without it Clarabel fails on near-degenerate X)
-    theta_weight = 1e-8
+    theta_weight = 1e-10
     g = cp.Variable(nonneg=True)
     if discrete:
         # [[X^-1, Acl, Bcl, 0], [Acl^T, X, 0, Ccl^T], [Bcl^T, 0, g I, Dcl^T],
@@ -351,9 +351,12 @@ def lmi_continuous(
     last: Exception | None = None
     it2 = 0
     st2 = st1
-    # first directly from the optimal (R, S); if that fails, from centred (R, S) at
-    # increasing back-offs (bounded)
-    for delta in (0.0, 0.5 * gamma_tol, 5.0 * gamma_tol, 1e-2):
+    best = None
+    good = gopt * (1.0 + max(gamma_tol, 1e-6))
+    # first directly from the optimal (R, S), then from centred (R, S) at increasing
+    # back-offs (bounded); keep the best controller bound
+    deltas = sorted({0.0, 0.5 * gamma_tol, 1e-4, 1e-3, 3e-3, 1e-2})
+    for delta in deltas:
         try:
             if delta == 0.0:
                 r2, s2 = r, s
@@ -361,16 +364,21 @@ def lmi_continuous(
                 r2, s2, _, st2, i2 = _elimination(pt, solver, gopt * (1.0 + delta), eps,
                                                   discrete)
                 it2 += i2
-            ak, bk, ck, dk, gk, resid, st3, it3 = _controller_lmi(pt, r2, s2, solver, eps,
-                                                                  discrete)
-            break
+            out = _controller_lmi(pt, r2, s2, solver, eps, discrete)
         except (SolverError, InfeasibleError) as exc:
             last = exc
-    else:
+            continue
+        it2 += out[7]
+        if best is None or out[4] < best[4]:
+            best = out
+        if best[4] <= good:
+            break
+    if best is None:
         raise SolverError(
             f"controller reconstruction failed at back-offs up to 1e-2 ({last}); try "
             "solver='SCS', method='riccati' or a larger gamma_tol"
         )
+    ak, bk, ck, dk, gk, resid, st3, it3 = best
     bk = bk * sy[None, :]
     ck = su[:, None] * ck
     dk = su[:, None] * dk * sy[None, :]

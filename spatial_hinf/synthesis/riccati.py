@@ -246,6 +246,55 @@ def riccati_continuous(
         Relative width ``hi/lo - 1`` at which the bisection stops.
     regularisation : float
         Relative size of the ``eps`` augmentation used when ``D12``/``D21`` are rank
+        deficient. If the search fails on a regularised problem it is retried with
+        ``eps`` 100 and 1000 times larger (bounded; the final gamma is certified anyway).
+    gamma_start : float, optional
+        First gamma tried (e.g. a known upper bound).
+    gamma_fixed : float, optional
+        Only build the central controller at this gamma (no search).
+
+    Returns
+    -------
+    RiccatiOutcome
+        Controller in the coordinates of ``pt`` (``u = K y``).
+
+    Raises
+    ------
+    InfeasibleError
+        If no admissible gamma is found within the bounded search.
+    """
+    sing = any(rank_deficient(pt))
+    regs = (regularisation, 1e2 * regularisation, 1e3 * regularisation) if sing else (
+        regularisation,)
+    err: InfeasibleError | None = None
+    for reg in regs:
+        try:
+            return _riccati_search(pt, gamma_tol=gamma_tol, regularisation=reg,
+                                   gamma_start=gamma_start, gamma_fixed=gamma_fixed)
+        except InfeasibleError as exc:
+            err = exc
+    assert err is not None
+    raise err
+
+
+def _riccati_search(
+    pt: Partition,
+    *,
+    gamma_tol: float = 1e-4,
+    regularisation: float = 1e-6,
+    gamma_start: float | None = None,
+    gamma_fixed: float | None = None,
+) -> RiccatiOutcome:
+    """Glover-Doyle gamma-iteration (geometric bisection, bounded steps), continuous time.
+
+    Parameters
+    ----------
+    pt : Partition
+        Continuous-time plant with ``D22 = 0`` (well scaled by the caller).
+    gamma_tol : float
+        Relative width ``hi/lo - 1`` at which the bisection stops.
+    regularisation : float
+        Relative size of the ``eps`` augmentation used when ``D12``/``D21`` are rank
         deficient.
     gamma_start : float, optional
         First gamma tried (e.g. a known upper bound).
