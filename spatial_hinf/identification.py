@@ -95,6 +95,7 @@ import numpy as np
 import scipy.signal
 
 from ._validate import as_array, fail, readonly
+from .errors import SolverError
 from .modal import FrequencyResponse, ModalModel
 
 __all__ = ["fit_modal", "ModalFit", "ModeFit"]
@@ -958,10 +959,10 @@ def _finish(prob: _Problem, st: _State, frf: FrequencyResponse, iters: int, conv
             cost: float, ctr, weights: str, sel: np.ndarray, affine: bool) -> ModalFit:
     st = _normalise(prob, st, affine)
     nf, nr = prob.nf, prob.nr
-    vals = [st.wf, st.Dm, st.R, st.Lf, st.Lr, st.Dres]
+    vals = [st.wf, st.Dm, st.R, st.Lf, st.Lr, st.Dres, st.pm, st.Au]
     if not all(np.all(np.isfinite(v)) for v in vals):
-        raise RuntimeError("fit_modal: the fit produced non-finite parameters; try init=, "
-                           "a narrower freq_range or weights='variance'")
+        raise SolverError("fit_modal: the fit produced non-finite parameters; try init=, "
+                          "a narrower freq_range or weights='variance'")
     omega = np.concatenate([np.zeros(nr), st.wf])
     L = np.hstack([st.Lr, st.Lf])
     kw: dict[str, Any] = dict(n_rigid=nr, sensor_xy=frf.output_xy, actuator_xy=frf.input_xy)
