@@ -129,7 +129,12 @@ def _solve(prob: cp.Problem, solver: str, stage: str) -> tuple[str, int]:
 
 
 def _elimination(
-    pt: Partition, solver: str, gamma_fixed: float | None, eps: float, discrete: bool = False
+    pt: Partition,
+    solver: str,
+    gamma_fixed: float | None,
+    eps: float,
+    discrete: bool = False,
+    bound: float = 1e4,
 ) -> tuple[np.ndarray, np.ndarray, float, str, int]:
     a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2
     d11, d12, d21 = pt.D11, pt.D12, pt.D21
@@ -191,8 +196,7 @@ def _elimination(
     else:
         # centring: bounded R, S (the optimum of step 1 may lie at infinity when the
         # Riccati solutions are singular), maximal margin
-        big = 1e4
-        cons += [r << big * np.eye(n), s << big * np.eye(n), t <= 1.0]
+        cons += [r << bound * np.eye(n), s << bound * np.eye(n), t <= 1.0]
         obj = cp.Maximize(t)
     prob = cp.Problem(obj, cons)
     status, it = _solve(prob, solver, "elimination LMI" if t is None else "centring LMI")
@@ -352,6 +356,7 @@ def lmi_continuous(
     it2 = 0
     st2 = st1
     best = None
+    rs_bound = 1e4  # measured: larger bounds make Clarabel fail in the centring step
     good = gopt * (1.0 + max(gamma_tol, 1e-6))
     # first directly from the optimal (R, S), then from centred (R, S) at increasing
     # back-offs (bounded); keep the best controller bound
@@ -362,7 +367,7 @@ def lmi_continuous(
                 r2, s2 = r, s
             else:
                 r2, s2, _, st2, i2 = _elimination(pt, solver, gopt * (1.0 + delta), eps,
-                                                  discrete)
+                                                  discrete, bound=rs_bound)
                 it2 += i2
             out = _controller_lmi(pt, r2, s2, solver, eps, discrete)
         except (SolverError, InfeasibleError) as exc:
