@@ -93,7 +93,8 @@ else:
 print(f"{len(result)} designs in {result.wall_time:.1f} s ({result.executor}), "
       f"{len(result.failures)} failed")
 for f in result.failures:
-    print(f"  tau={f['tau']}: {f['error']}")
+    msg = f["error"] if len(f["error"]) <= 110 else f["error"][:107] + "..."
+    print(f"  tau={f['tau']}, alpha={f['alpha']:g}, fc={f['fc']:g}: {msg}")
 
 # %%
 # The table (a :class:`pandas.DataFrame` via ``to_dataframe()``):
