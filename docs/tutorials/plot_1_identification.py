@@ -112,8 +112,8 @@ fig.tight_layout()
 # :func:`~spatial_hinf.plotting.plot_frf` draws the measured data; we overlay the
 # identified model (without the upper residual, i.e. what the controller design
 # will use) on two channels.
-channels = [(0, 0), (N_OUT - 1, 2)]
-fig = plot_frf(frf, channels, title="measured FRF (grey-blue) and identified model")
+channels = [(0, 0), (N_OUT - 1, 0)]
+fig = plot_frf(frf, channels, title="measured FRF (solid) and identified model (dashed)")
 H_model = model.frf(frf.freq)
 for o, i in channels:
     fig.axes[0].loglog(frf.freq, np.abs(H_model[:, o, i]), "--", lw=1.2,
