@@ -48,7 +48,7 @@ from spatial_hinf.wafer_stage import WaferStage
 
 FAST = os.environ.get("SPATIAL_HINF_FAST", "") not in ("", "0")
 TS, TAU = 1e-4, 5
-DURATION = 0.08 if FAST else 0.3      # simulated time [s]
+DURATION = 0.08 if FAST else 0.15     # simulated time [s]
 
 ws = WaferStage()
 model = ws.truth_model(actuator_xy=ws.local_actuator_xy, n_modes=9)
