@@ -212,3 +212,11 @@ def test_argument_validation():
         SweepResult([1])
     with pytest.raises(InputError, match="records: expected a sequence of dicts"):
         SweepResult(5)
+
+
+def test_to_dataframe_without_pandas(monkeypatch):
+    res = sweep(first_mode_or_fail, {"thickness": [0.02]})
+    monkeypatch.setitem(sys.modules, "pandas", None)  # import pandas -> ImportError
+    with pytest.raises(ImportError, match="needs pandas: pip install pandas"):
+        res.to_dataframe()
+    assert res.column("thickness") == [0.02]  # the table is still usable without pandas
