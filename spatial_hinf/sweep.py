@@ -256,7 +256,7 @@ class SweepResult:
         """
         try:
             import pandas as pd
-        except ImportError as exc:  # pragma: no cover - depends on the environment
+        except ImportError as exc:
             raise ImportError("SweepResult.to_dataframe needs pandas: pip install pandas "
                               "(or use .records / .column(name))") from exc
         return pd.DataFrame([dict(r) for r in self.records], columns=list(self.columns))
