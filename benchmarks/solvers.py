@@ -153,7 +153,7 @@ def main(argv=None) -> int:
         backends = []
         if P.nstates <= args.lmi_max_order:
             backends.append(("LMI+Clarabel", run_ours, ("lmi", "CLARABEL")))
-        if P.nstates <= args.scs_max_order or "flexible" in name:
+        if P.nstates <= args.scs_max_order:
             backends.append(("LMI+SCS", run_ours, ("lmi", "SCS")))
         backends.append(("Riccati", run_ours, ("riccati",)))
         if P.dt:

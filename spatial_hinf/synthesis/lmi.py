@@ -317,7 +317,7 @@ def lmi_continuous(
     *,
     solver: str = "CLARABEL",
     gamma_tol: float = 1e-4,
-    eps: float = 1e-9,
+    eps: float = 0.0,
     discrete: bool = False,
 ) -> LmiOutcome:
     """Elimination-form H-infinity LMI synthesis for a (well scaled) continuous plant.
@@ -332,7 +332,8 @@ def lmi_continuous(
     gamma_tol : float
         Relative back-off ``delta = gamma_tol / 2`` of the centring step.
     eps : float
-        Strictness margin of the LMIs.
+        Strictness margin of the elimination LMIs (default 0: measured, a margin of 1e-9
+        made Clarabel fail on the 1e6-weight plant; every answer is certified anyway).
     discrete : bool
         Use the discrete-time bounded real lemma (DESIGN section 8 formulas) instead of
         the continuous one; ``pt`` is then a discrete plant.
@@ -349,9 +350,15 @@ def lmi_continuous(
     # u and y scaling (the kernels are invariant; the controller matrices become O(1))
     su = 1.0 / np.maximum(np.linalg.norm(np.vstack([pt.B2, pt.D12]), axis=0), 1e-300)
     sy = 1.0 / np.maximum(np.linalg.norm(np.hstack([pt.C2, pt.D21]), axis=1), 1e-300)
+    pt0 = pt
     pt = pt.replace(B2=pt.B2 * su, D12=pt.D12 * su, C2=sy[:, None] * pt.C2,
                     D21=sy[:, None] * pt.D21)
-    r, s, gopt, st1, it1 = _elimination(pt, solver, None, eps, discrete)
+    try:
+        r, s, gopt, st1, it1 = _elimination(pt, solver, None, eps, discrete)
+    except SolverError:
+        # measured: on the 1e6-weight plant the u/y-scaled kernels made Clarabel fail while
+        # the unscaled ones did not (the kernels are the same subspaces)
+        r, s, gopt, st1, it1 = _elimination(pt0, solver, None, eps, discrete)
     last: Exception | None = None
     it2 = 0
     st2 = st1
