@@ -71,8 +71,8 @@ def test_sb10dd_riccati(sb10dd) -> None:
 
 
 @pytest.mark.xfail(strict=False, reason="measured: the elimination LMI optimum of SB10DD lies "
-                   "at infinity in (R, S) (singular Riccati solution); LMI+Clarabel certifies "
-                   "~112.02, 6.5e-3 above gamma_opt")
+                   "at infinity in (R, S) (nearly singular Riccati solution Y); LMI+Clarabel "
+                   "certifies 111.3526 (5.3e-4 above gamma_opt), not 1e-5")
 def test_sb10dd_lmi(sb10dd) -> None:
     P, nm, nc = sb10dd
     r = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-6)
@@ -123,9 +123,10 @@ def test_random_plants_certified_default() -> None:
     assert stats["both"] > 0
 
 
-@pytest.mark.xfail(strict=False, reason="measured: LMI and Riccati agree within 1e-4 on "
-                   "about 60 % of the plants; the LMI is above where its (R, S) optimum lies at "
-                   "infinity, and some plants fail in one method")
+@pytest.mark.xfail(strict=False, reason="measured on 200 plants: both methods returned on "
+                   "180, agreeing within 1e-4 on 112; LMI SolverError on 14, Riccati "
+                   "Certificate/InfeasibleError on 6; the LMI is above where its (R, S) optimum "
+                   "lies at infinity, Riccati is above on regularised singular plants")
 def test_random_plants_agreement_default() -> None:
     stats = _run_random(range(40))
     assert not stats["disagree"] and not stats["fail"]["lmi"] and not stats["fail"]["riccati"]
@@ -155,8 +156,9 @@ def test_flexible_riccati(flexible) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="measured: elimination LMI gamma agrees with Riccati "
-                   "(1.8795329 vs 1.8795331) but the controller LMI fails in Clarabel")
+@pytest.mark.xfail(strict=False, reason="measured: low-pass case certified 1.8795329 vs Riccati "
+                   "1.8795331 but 48-84 s (not < 5 s) and status sometimes optimal_inaccurate; "
+                   "1e6-weight case: Clarabel fails in the elimination LMI")
 def test_flexible_lmi(flexible) -> None:
     name, P, nm, nc = flexible
     rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
