@@ -38,6 +38,9 @@ __all__ = [
     "is_discrete",
     "bilinear_d2c",
     "bilinear_c2d",
+    "bilinear_scale",
+    "balance_states",
+    "similarity",
     "spectral_bound",
     "is_stable",
 ]
