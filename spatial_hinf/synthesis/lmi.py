@@ -317,7 +317,7 @@ def lmi_continuous(
     *,
     solver: str = "CLARABEL",
     gamma_tol: float = 1e-4,
-    eps: float = 0.0,
+    eps: float = 1e-9,
     discrete: bool = False,
 ) -> LmiOutcome:
     """Elimination-form H-infinity LMI synthesis for a (well scaled) continuous plant.
@@ -332,8 +332,8 @@ def lmi_continuous(
     gamma_tol : float
         Relative back-off ``delta = gamma_tol / 2`` of the centring step.
     eps : float
-        Strictness margin of the elimination LMIs (default 0: measured, a margin of 1e-9
-        made Clarabel fail on the 1e6-weight plant; every answer is certified anyway).
+        Strictness margin of the elimination LMIs (measured: 0 instead of 1e-9 moved the
+        SB10DD result from 111.35 to 111.53 and did not rescue the 1e6-weight plant).
     discrete : bool
         Use the discrete-time bounded real lemma (DESIGN section 8 formulas) instead of
         the continuous one; ``pt`` is then a discrete plant.
