@@ -333,6 +333,19 @@ def hinfsyn(
         return K, cl, cert
 
     K, cl, cert = finish(ek, ak, bk, ck, dk, claimed, sc, d22)
+    if method == "riccati" and status == "converged_regularised":
+        # singular problem: the eps-augmented optimum depends on eps; scan a bounded set of
+        # eps and keep the best *certified* controller (measured: a fixed eps = 1e-6 was
+        # up to 35 % above the LMI on singular continuous plants)
+        for reg in (1e-2, 1e-3, 1e-4, 1e-5, 1e-7, 1e-8):
+            try:
+                o2 = riccati_continuous(work, gamma_tol=gamma_tol, regularisation=reg)
+                K2, cl2, cert2 = finish(o2.ek, o2.ak, o2.bk, o2.ck, o2.dk, o2.gamma, sc, d22)
+            except (InfeasibleError, SolverError, np.linalg.LinAlgError, ValueError):
+                continue
+            if cert2.ok and (not cert.ok or cert2.norm < cert.norm):
+                K, cl, cert, claimed = K2, cl2, cert2, o2.gamma
+                iters += o2.iterations
     if method == "riccati" and not cert.ok:
         # near the optimum the central controller is ill-conditioned (E = I - YX/g^2
         # nearly singular): back off in gamma, a bounded number of times (DESIGN trap 7)
