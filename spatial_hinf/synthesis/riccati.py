@@ -247,7 +247,8 @@ def riccati_continuous(
     regularisation : float
         Relative size of the ``eps`` augmentation used when ``D12``/``D21`` are rank
         deficient. If the search fails on a regularised problem it is retried with
-        ``eps`` 100 and 1000 times larger (bounded; the final gamma is certified anyway).
+        ``eps`` 100 and 1000 times larger, then 1e-2 and 1e-8 (bounded; the final gamma is
+        certified anyway).
     gamma_start : float, optional
         First gamma tried (e.g. a known upper bound).
     gamma_fixed : float, optional
@@ -264,8 +265,10 @@ def riccati_continuous(
         If no admissible gamma is found within the bounded search.
     """
     sing = any(rank_deficient(pt))
-    regs = (regularisation, 1e2 * regularisation, 1e3 * regularisation) if sing else (
-        regularisation,)
+    regs = (regularisation,)
+    if sing:
+        regs += tuple(x for x in (1e2 * regularisation, 1e3 * regularisation, 1e-2, 1e-8)
+                      if x != regularisation)
     err: InfeasibleError | None = None
     for reg in regs:
         try:
