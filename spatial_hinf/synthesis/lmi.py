@@ -205,7 +205,13 @@ def _elimination(
 
 
 def _controller_lmi(
-    pt: Partition, r: np.ndarray, s: np.ndarray, solver: str, eps: float, discrete: bool = False
+    pt: Partition,
+    r: np.ndarray,
+    s: np.ndarray,
+    solver: str,
+    eps: float,
+    discrete: bool = False,
+    theta_weight: float = 1e-10,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, str, int]:
     a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2
     d11, d12, d21 = pt.D11, pt.D12, pt.D21
@@ -240,9 +246,8 @@ def _controller_lmi(
     c0z = c0z @ lti
     x = np.eye(x.shape[0])
     th = cp.Variable((k + m2, k + p2))
-    # a tiny penalty on ||Theta||_F selects a moderate realisation and keeps the conic
-    # problem bounded (measured: without it Clarabel fails on near-degenerate X)
-    theta_weight = 1e-10
+    # a tiny penalty theta_weight ||Theta||_F selects a moderate realisation and keeps the
+    # conic problem bounded (measured: without it Clarabel fails on near-degenerate X)
     g = cp.Variable(nonneg=True)
     if discrete:
         # [[X^-1, Acl, Bcl, 0], [Acl^T, X, 0, Ccl^T], [Bcl^T, 0, g I, Dcl^T],
@@ -376,7 +381,15 @@ def lmi_continuous(
                 r2, s2, _, st2, i2 = _elimination(pt, solver, gopt * (1.0 + delta), eps,
                                                   discrete, bound=rs_bound)
                 it2 += i2
-            out = _controller_lmi(pt, r2, s2, solver, eps, discrete)
+            out = None
+            for tw in (1e-10, 1e-6, 1e-3):
+                try:
+                    out = _controller_lmi(pt, r2, s2, solver, eps, discrete, theta_weight=tw)
+                    break
+                except SolverError as exc:
+                    last = exc
+            if out is None:
+                continue
         except (SolverError, InfeasibleError) as exc:
             last = exc
             continue
