@@ -159,6 +159,17 @@ def _fast_full_information(P: GeneralizedPlant, gamma_tol: float = 1e-5,
                           "does not apply; use method='lmi'")
     Tu = Vt.T / sv  # whitened controls: D12 Tu has orthonormal columns
     B2, D12 = B2 @ Tu, D12 @ Tu
+    if nz == nu:
+        # Square control path with invertible D12: u = -D12^{-1} (C1 x + D11 w) makes
+        # z = 0 identically; it is admissible iff the zeros of the control path,
+        # eig(A - B2 D12^{-1} C1), are stable. Then the optimum is gamma = 0 (exact
+        # inversion -- the local design of paper Sec. 5.2 tracks its 4 points exactly).
+        Dinv = np.linalg.inv(D12)
+        Az = A - B2 @ Dinv @ C1
+        if _spectral_radius(Az) < 1.0:
+            Kx, Kw = -Dinv @ C1, -Dinv @ D11
+            Q = make_ss(Az, B1 + B2 @ Kw, Tu @ Kx, Tu @ Kw, Ts)
+            return Q, 0.0, 1
     # diagonal state scaling (equilibrate A and the input/output maps)
     big = np.zeros((A.shape[0],) * 2)
     big += np.abs(A)
@@ -170,6 +181,7 @@ def _fast_full_information(P: GeneralizedPlant, gamma_tol: float = 1e-5,
     Bb, Db = np.hstack([B1, B2]), np.hstack([D11, D12])
     Q0, S0 = C1.T @ C1, C1.T @ Db
     Pperp = np.eye(nz) - D12 @ D12.T
+    x_scale = 1e-6 * np.linalg.norm(Q0, 2) / max(1.0 - _spectral_radius(A), 1e-12)
     g_min = np.sqrt(max(np.linalg.eigvalsh(D11.T @ Pperp @ D11).max(), 0.0))
 
     _why: list[str] = []
@@ -183,7 +195,9 @@ def _fast_full_information(P: GeneralizedPlant, gamma_tol: float = 1e-5,
             return None
         X = 0.5 * (X + X.T)
         ev = np.linalg.eigvalsh(X)
-        if not np.all(np.isfinite(ev)) or ev.min() < -1e-5 * max(1e-12, abs(ev).max()):
+        # X ~ 0 is legitimate (a square, minimum-phase control path tracks exactly):
+        # judge definiteness against the scale of the cost, not only of X itself
+        if not np.all(np.isfinite(ev)) or ev.min() < -1e-6 * max(abs(ev).max(), x_scale):
             _why.append(f"X not psd ({ev.min():.3g} vs {abs(ev).max():.3g})")
             return None
         H = R + Bb.T @ X @ Bb
@@ -209,9 +223,7 @@ def _fast_full_information(P: GeneralizedPlant, gamma_tol: float = 1e-5,
 
     # u = 0 is admissible: any level above ||P11|| (a frequency-sweep estimate with
     # margin suffices, the Riccati test below decides) starts the bisection
-    w = np.exp(1j * np.pi * np.linspace(0.0, 1.0, 400) ** 2)
-    p11 = make_ss(S.A, S.B[:, :nw], S.C[:nz], S.D[:nz, :nw], Ts)
-    hi = 2.0 * max(np.linalg.norm(p11(z), 2) for z in w) + 1e-300
+    hi = 2.0 * _p11_scale(P) + 1e-300
     lo = max(g_min, hi * 1e-9)
     best = test(hi)
     steps = 1
@@ -427,6 +439,15 @@ def load_design(path: str | os.PathLike, *, rtol: float = 1e-6) -> FeedforwardDe
                              h["status"], float(h["wall_time"]), h["settings"])
 
 
+def _p11_scale(plant: GeneralizedPlant) -> float:
+    """Peak gain of ``P11`` on a frequency grid (the open-loop, ``u = 0`` norm)."""
+    S = plant.sys
+    nw, nz = plant.n_w, plant.n_z
+    p11 = make_ss(S.A, S.B[:, :nw], S.C[:nz], S.D[:nz, :nw], S.dt)
+    w = np.exp(1j * np.pi * np.linspace(0.0, 1.0, 400) ** 2)
+    return float(max(np.linalg.norm(p11(z), 2) for z in w))
+
+
 def _certify(plant: GeneralizedPlant, Q: control.StateSpace, M: control.StateSpace,
              claimed: float, tol: float) -> Certificate:
     """Independent certificate: Q, M (hence K) and F_l(P, Q) stable, norm recomputed."""
@@ -438,13 +459,12 @@ def _certify(plant: GeneralizedPlant, Q: control.StateSpace, M: control.StateSpa
     cl = plant.lft(Q)
     rho = _spectral_radius(np.asarray(cl.A))
     stable = rho < 1.0
-    # F_l(P, Q) carries Q's copy of the plant: the copy's error dynamics are
-    # uncontrollable from w, and near z = 1 (slow weight poles) evaluating the
-    # non-minimal realisation loses all accuracy to pole/zero cancellation. The
-    # norm is therefore recomputed on a Kalman-minimal realisation (computed
-    # here, independently of the solver); stability is checked on the full loop.
-    norm = hinf_norm(control.minreal(cl, tol=1e-9, verbose=False)) if stable else np.inf
-    cert = Certificate(rho, bool(stable), float(norm), float(claimed), float(tol), None)
+    norm = hinf_norm(cl) if stable else np.inf
+    # a claim of 0 (exact inversion) is checked against rounding level: 1e-5 of the
+    # open-loop gain ||P11||
+    floor = 1e-5 * _p11_scale(plant) if claimed == 0.0 else 0.0
+    cert = Certificate(rho, bool(stable), float(norm), float(max(claimed, floor)), float(tol),
+                       None)
     if not cert.ok:
         raise CertificateError(f"closed loop failed verification: stable={stable}, "
                                f"recomputed norm {norm:.9g} > claimed {claimed:.9g}")

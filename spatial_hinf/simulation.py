@@ -35,6 +35,7 @@ __all__ = [
     "RigidBodyFeedforward",
     "SimulationResult",
     "feedback_controller",
+    "local_predictor",
     "physical_floor",
     "point_of_interest",
     "point_to_point",
@@ -274,9 +275,10 @@ def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
         Point of interest at every sample.
     feedback : control.StateSpace, optional
         Feedback from ``y_pred - y`` (4 local sensors) to forces; ``None``: open loop.
-    predictor : ModalModel, optional
+    predictor : ModalModel or control.StateSpace, optional
         Model predicting the local outputs from the feedforward forces (the design
-        model on the local sensors); required with ``feedback``.
+        model on the local sensors, or :func:`local_predictor`, which adds the
+        identified upper residual); required with ``feedback``.
     n_wafer : int
         Quadrature order for the spatial RMS over the wafer.
 
@@ -307,7 +309,11 @@ def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
     if feedback is not None:
         if predictor is None:
             raise fail("predictor", "the design model on the local sensors", None)
-        y_pred = _dlsim(predictor.discretize(Ts), u_ff)
+        pred = predictor.discretize(Ts) if isinstance(predictor, ModalModel) else predictor
+        if pred.dt in (0, None) or not np.isclose(float(pred.dt), Ts):
+            raise fail("predictor", f"a ModalModel or a discrete system with dt = {Ts}",
+                       f"dt = {pred.dt}")
+        y_pred = _dlsim(pred, u_ff)
         ak, bk, ck, dk = ss_data(feedback)
         # closed loop: x+ = At x + Bt (u_ff + u_fb), u_fb = K(y_pred - Cy x)
         nx, nk = At.shape[0], ak.shape[0]
@@ -340,6 +346,46 @@ def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
                "rms_wafer": float(np.sqrt(np.mean(rms_w ** 2))),
                "peak_wafer": float(np.max(np.abs(ew)))}
     return SimulationResult(reference.t, r, u, e_local, e_z, rms_w, rho, contrib, metrics)
+
+
+def local_predictor(fit: Any, Ts: float, *, outputs: Any = range(4),
+                    inputs: Any = range(4)) -> control.StateSpace:
+    """Discrete predictor of the local outputs: identified modes plus upper residual.
+
+    The fitted model's modes (eqs. 2, 4) and the upper residual of
+    :func:`spatial_hinf.fit_modal` (a constant matrix and damped pseudo-modes
+    above the band) on the chosen channels, all ZOH-discretised. The residual
+    captures the quasi-static compliance of the modes the design model leaves
+    out; without it the feedback would react to that compliance during the move.
+
+    Parameters
+    ----------
+    fit : ModalFit
+        The identification result.
+    Ts : float
+        Sample time.
+    outputs, inputs : sequence of int
+        Channels (default: the 4 local sensors and the 4 control actuators).
+
+    Returns
+    -------
+    control.StateSpace
+    """
+    out, inp = list(outputs), list(inputs)
+    G = fit.model.select(inputs=inp, outputs=out).discretize(Ts)
+    parts = [G]
+    for (fu, zu), Au in zip(fit.upper_modes, fit.upper_residues, strict=True):
+        wu = 2 * np.pi * fu
+        m = ModalModel([wu] * len(inp), np.eye(len(inp)), Au[np.ix_(out, inp)],
+                       zeta=[zu] * len(inp))
+        parts.append(m.discretize(Ts))
+    sys = parts[0]
+    for p in parts[1:]:
+        sys = sys + p
+    a, b, c, d = ss_data(sys)
+    if fit.residual is not None:
+        d = d + fit.residual[np.ix_(out, inp)]
+    return make_ss(a, b, c, d, Ts)
 
 
 def physical_floor(stage: WaferStage, reference: Reference, rho: np.ndarray, *,
@@ -480,9 +526,10 @@ def run_study(*, seed: int = 0, noise: float = 0.01, out: Any = None, json_metri
     import time as _time
     from pathlib import Path
 
-    from .feedforward import design_global_feedforward
+    from .feedforward import design_global_feedforward, design_local_feedforward
     from .identification import fit_modal
     from .shapes import complete_shapes
+    from .spatial import Rectangle
 
     t0 = _time.perf_counter()
     ws = WaferStage()
@@ -492,15 +539,15 @@ def run_study(*, seed: int = 0, noise: float = 0.01, out: Any = None, json_metri
     fit = fit_modal(frf, n_flex=6)
     model = fit.model.select(inputs=range(4))
     progress("3/6 completing the mode shapes over the stage (step I2)")
-    shapes = complete_shapes(fit.model)
+    shapes = complete_shapes(fit.model, domain=Rectangle(0.0, 0.0, ws.lx, ws.ly))
     progress("4/6 designing the global preview H-infinity feedforward (eq. 9)")
     glob = design_global_feedforward(model, shapes, ws.wafer)
-    loc = RigidBodyFeedforward(model, glob.Ts)
+    loc = design_local_feedforward(model, ws.local_sensor_xy)
     progress("5/6 simulating both on the truth (all modes) with 100 Hz feedback")
     ref = point_to_point(Ts=glob.Ts)
     rho = point_of_interest(ref.t, ws.wafer_center, ws.wafer_radius)
     fb = feedback_controller(model, ws.local_sensor_xy, glob.Ts)
-    pred = model.select(outputs=range(4))
+    pred = local_predictor(fit, glob.Ts)
     sims = {name: simulate(d, ws, ref, rho, feedback=fb, predictor=pred)
             for name, d in (("global", glob), ("local", loc))}
     floor = physical_floor(ws, ref, rho)
@@ -551,9 +598,8 @@ def _figures(outdir: Any, ws: WaferStage, frf: Any, fit: Any, shapes: Any,
     fig.savefig(outdir / "fig08_frf_fit.png", dpi=110)
     plt.close(fig)
     # Fig. 9: completed mode shapes
-    lo, hi = ws.ident_sensor_xy.min(axis=0), ws.ident_sensor_xy.max(axis=0)
-    xs = np.linspace(lo[0], hi[0], 60)  # the completed shapes live on the sensors' hull
-    ys = np.linspace(lo[1], hi[1], 48)
+    xs = np.linspace(0.0, ws.lx, 60)
+    ys = np.linspace(0.0, ws.ly, 48)
     XX, YY = np.meshgrid(xs, ys)
     L = shapes(np.column_stack([XX.ravel(), YY.ravel()]))
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
@@ -629,6 +675,7 @@ def _report(path: Any, metrics: dict[str, Any], fit: Any, glob: FeedforwardDesig
     for k in metrics["error_budget_peak_m"]["global"]:
         lines.append(f"| {k} | {metrics['error_budget_peak_m']['global'][k]:.3e} | "
                      f"{metrics['error_budget_peak_m']['local'][k]:.3e} |")
-    lines += ["", "The local baseline is the classical rigid-body (mass) feedforward; see the "
-              "issue notes for the local H-infinity design status."]
+    lines += ["", "Local design: the paper's local H-infinity feedforward (L_bar at the 4 local "
+              "sensors, W_e = I_4); its square control path is minimum phase, so its optimum is "
+              "exact inversion (gamma = 0 to rounding)."]
     path.write_text("\n".join(lines) + "\n")

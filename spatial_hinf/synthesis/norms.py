@@ -154,11 +154,27 @@ def hinf_norm(sys: Any, *, rtol: float = 1e-9) -> float:
     disc = is_discrete(sys)
     if a.shape[0] and spectral_bound(a, disc) >= (1.0 if disc else 0.0):
         return np.inf
+    a, b, c = _balance(a, b, c)
     if disc:
         a, b, c, d = bilinear_d2c(a, b, c, d)
     if a.shape[0] and spectral_bound(a, False) >= 0.0:
         return np.inf
     return float(_hinf_continuous(a, b, c, d, rtol)[0])
+
+
+def _balance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Exact diagonal similarity (powers of 2) equilibrating ``A`` (LAPACK gebal).
+
+    A badly scaled realisation -- e.g. a closed loop holding a controller's copy
+    of the plant, with states spanning 1e-6..1e3 -- can make ``A + I`` numerically
+    singular although no eigenvalue is near -1; the bilinear map then returns
+    garbage (measured: 234.7 for a loop whose norm is 3.04). Balancing first
+    removes that; the transfer function is unchanged.
+    """
+    if a.shape[0] == 0:
+        return a, b, c
+    _, (sc, _) = sla.matrix_balance(a, permute=False, separate=True)
+    return a * sc[None, :] / sc[:, None], b / sc[:, None], c * sc[None, :]
 
 
 def hinf_norm_peak(sys: control.StateSpace, *, rtol: float = 1e-9) -> tuple[float, float]:
@@ -167,6 +183,7 @@ def hinf_norm_peak(sys: control.StateSpace, *, rtol: float = 1e-9) -> tuple[floa
     disc = is_discrete(sys)
     if a.shape[0] and spectral_bound(a, disc) >= (1.0 if disc else 0.0):
         return np.inf, np.nan
+    a, b, c = _balance(a, b, c)
     if disc:
         a, b, c, d = bilinear_d2c(a, b, c, d)
     val, w = _hinf_continuous(a, b, c, d, rtol)
