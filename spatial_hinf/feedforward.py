@@ -129,8 +129,7 @@ def _dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     return 0.5 * (X + X.T)
 
 
-def _fast_full_information(P: GeneralizedPlant, gamma_tol: float = 1e-5,
-                           max_steps: int = 60) -> tuple[control.StateSpace, float, int]:
+class _FullInformation:
     """Disturbance-feedforward optimum via full information, one Riccati per gamma.
 
     The plant has ``y = w`` and ``P22 = 0`` (DESIGN.md section 7, last
@@ -143,121 +142,140 @@ def _fast_full_information(P: GeneralizedPlant, gamma_tol: float = 1e-5,
     ``H = D'D - diag(gamma^2 I, 0) + B'XB``: feasible iff a stabilising
     ``X >= 0`` exists with ``H_uu > 0`` and ``H_ww - H_wu H_uu^{-1} H_uw < 0``;
     the controller is ``u = -H_uu^{-1} ((B2'XA + D12'C1) x + H_uw w)`` run on an
-    exact copy of the plant. Geometric bisection, at most ``max_steps`` levels;
-    the final level is verified by closing the loop and recomputing its norm,
-    and backed off until verified (trap 7).
+    exact copy of the plant.
     """
-    S = P.sys
-    nw, nu, nz = P.n_w, P.ncon, P.n_z
-    Ts = float(S.dt)
-    A = np.asarray(S.A, dtype=float)
-    B1, B2 = S.B[:, :nw], S.B[:, nw:]
-    C1, D11, D12 = S.C[:nz], S.D[:nz, :nw], S.D[:nz, nw:]
-    U, sv, Vt = np.linalg.svd(D12, full_matrices=False)
-    if sv.size < nu or sv[-1] <= 1e-12 * sv[0]:
-        raise SolverError("fast: D12 is rank deficient, so the full-information Riccati "
-                          "does not apply; use method='lmi'")
-    Tu = Vt.T / sv  # whitened controls: D12 Tu has orthonormal columns
-    B2, D12 = B2 @ Tu, D12 @ Tu
-    if nz == nu:
-        # Square control path with invertible D12: u = -D12^{-1} (C1 x + D11 w) makes
-        # z = 0 identically; it is admissible iff the zeros of the control path,
-        # eig(A - B2 D12^{-1} C1), are stable. Then the optimum is gamma = 0 (exact
-        # inversion -- the local design of paper Sec. 5.2 tracks its 4 points exactly).
-        Dinv = np.linalg.inv(D12)
-        Az = A - B2 @ Dinv @ C1
-        if _spectral_radius(Az) < 1.0:
-            Kx, Kw = -Dinv @ C1, -Dinv @ D11
-            Q = make_ss(Az, B1 + B2 @ Kw, Tu @ Kx, Tu @ Kw, Ts)
-            return Q, 0.0, 1
-    # diagonal state scaling (equilibrate A and the input/output maps)
-    big = np.zeros((A.shape[0],) * 2)
-    big += np.abs(A)
-    _, (sc, _) = sla.matrix_balance(big + np.diag(np.abs(np.hstack([B1, B2])).sum(1)
-                                                  + np.abs(C1).sum(0) + 1e-300),
-                                    permute=False, separate=True)
-    A = A * sc[None, :] / sc[:, None]
-    B1, B2, C1 = B1 / sc[:, None], B2 / sc[:, None], C1 * sc[None, :]
-    Bb, Db = np.hstack([B1, B2]), np.hstack([D11, D12])
-    Q0, S0 = C1.T @ C1, C1.T @ Db
-    Pperp = np.eye(nz) - D12 @ D12.T
-    x_scale = 1e-6 * np.linalg.norm(Q0, 2) / max(1.0 - _spectral_radius(A), 1e-12)
-    g_min = np.sqrt(max(np.linalg.eigvalsh(D11.T @ Pperp @ D11).max(), 0.0))
 
-    _why: list[str] = []
+    def __init__(self, P: GeneralizedPlant) -> None:
+        S = P.sys
+        self.P, self.S = P, S
+        nw, nu, nz = P.n_w, P.ncon, P.n_z
+        self.nw, self.nu, self.nz = nw, nu, nz
+        self.Ts = float(S.dt)
+        A = np.asarray(S.A, dtype=float)
+        B1, B2 = S.B[:, :nw], S.B[:, nw:]
+        C1, D11, D12 = S.C[:nz], S.D[:nz, :nw], S.D[:nz, nw:]
+        _, sv, Vt = np.linalg.svd(D12, full_matrices=False)
+        if sv.size < nu or sv[-1] <= 1e-12 * sv[0]:
+            raise SolverError("fast: D12 is rank deficient, so the full-information Riccati "
+                              "does not apply; use method='lmi'")
+        self.Tu = Vt.T / sv  # whitened controls: D12 Tu has orthonormal columns
+        B2, D12 = B2 @ self.Tu, D12 @ self.Tu
+        # exact diagonal state scaling (equilibrate A together with its input/output maps)
+        big = np.abs(A) + np.diag(np.abs(np.hstack([B1, B2])).sum(1) + np.abs(C1).sum(0))
+        _, (sc, _) = sla.matrix_balance(big + 1e-300, permute=False, separate=True)
+        self.sc = sc
+        self.A = A * sc[None, :] / sc[:, None]
+        self.B1, self.B2, self.C1 = B1 / sc[:, None], B2 / sc[:, None], C1 * sc[None, :]
+        self.D11, self.D12 = D11, D12
+        self.Bb, self.Db = np.hstack([self.B1, self.B2]), np.hstack([D11, D12])
+        self.Q0, self.S0 = self.C1.T @ self.C1, self.C1.T @ self.Db
+        self.x_scale = 1e-6 * np.linalg.norm(self.Q0, 2) / max(
+            1.0 - _spectral_radius(self.A), 1e-12)
+        Pperp = np.eye(nz) - D12 @ D12.T
+        self.g_min = np.sqrt(max(np.linalg.eigvalsh(D11.T @ Pperp @ D11).max(), 0.0))
+        self.why: list[str] = []
 
-    def test(g: float) -> control.StateSpace | None:
-        R = Db.T @ Db - np.diag(np.r_[np.full(nw, g * g), np.zeros(nu)])
+    def _controller(self, Kx: np.ndarray, Kw: np.ndarray, a: np.ndarray) -> control.StateSpace:
+        sc = self.sc
+        b = (self.B1 + self.B2 @ Kw) * sc[:, None]
+        return make_ss(a * sc[:, None] / sc[None, :], b, (self.Tu @ Kx) / sc[None, :],
+                       self.Tu @ Kw, self.Ts)
+
+    def exact_inverse(self) -> control.StateSpace | None:
+        """Square control path, invertible ``D12``, stable zeros: ``z = 0`` exactly."""
+        if self.nz != self.nu:
+            return None
+        Dinv = np.linalg.inv(self.D12)
+        Az = self.A - self.B2 @ Dinv @ self.C1
+        if _spectral_radius(Az) >= 1.0:
+            return None
+        return self._controller(-Dinv @ self.C1, -Dinv @ self.D11, Az)
+
+    def test(self, g: float) -> control.StateSpace | None:
+        """The central FI controller at level ``g``, or ``None`` if ``g`` is infeasible."""
+        nw, nu = self.nw, self.nu
+        R = self.Db.T @ self.Db - np.diag(np.r_[np.full(nw, g * g), np.zeros(nu)])
         try:
-            X = _dare(A, Bb, Q0, R, S0)
+            X = _dare(self.A, self.Bb, self.Q0, R, self.S0)
         except (np.linalg.LinAlgError, ValueError) as exc:
-            _why.append(f"are: {exc}")
+            self.why.append(f"are: {exc}")
             return None
-        X = 0.5 * (X + X.T)
         ev = np.linalg.eigvalsh(X)
-        # X ~ 0 is legitimate (a square, minimum-phase control path tracks exactly):
-        # judge definiteness against the scale of the cost, not only of X itself
-        if not np.all(np.isfinite(ev)) or ev.min() < -1e-6 * max(abs(ev).max(), x_scale):
-            _why.append(f"X not psd ({ev.min():.3g} vs {abs(ev).max():.3g})")
+        # X ~ 0 is legitimate (exact tracking): judge definiteness against the cost scale
+        if not np.all(np.isfinite(ev)) or ev.min() < -1e-6 * max(abs(ev).max(), self.x_scale):
+            self.why.append(f"X not psd ({ev.min():.3g} vs {abs(ev).max():.3g})")
             return None
-        H = R + Bb.T @ X @ Bb
+        H = R + self.Bb.T @ X @ self.Bb
         Huu, Huw = H[nw:, nw:], H[nw:, :nw]
         if np.linalg.eigvalsh(Huu).min() <= 0:
-            _why.append("H_uu not pd")
+            self.why.append("H_uu not positive definite")
             return None
         if np.linalg.eigvalsh(H[:nw, :nw] - Huw.T @ np.linalg.solve(Huu, Huw)).max() >= 0:
-            _why.append("H_ww schur not nd")
+            self.why.append("H_ww Schur complement not negative definite")
             return None
-        Kx = -np.linalg.solve(Huu, B2.T @ X @ A + D12.T @ C1)
+        Kx = -np.linalg.solve(Huu, self.B2.T @ X @ self.A + self.D12.T @ self.C1)
         Kw = -np.linalg.solve(Huu, Huw)
-        if _spectral_radius(A + B2 @ Kx) >= 1.0:
-            _why.append("unstable")
+        a = self.A + self.B2 @ Kx
+        if _spectral_radius(a) >= 1.0:
+            self.why.append("closed loop unstable")
             return None
-        # Q: exact copy of the plant driven by w and its own u, in original coordinates
-        a = A + B2 @ Kx
-        b = B1 + B2 @ Kw
-        a = a * sc[:, None] / sc[None, :]
-        b = b * sc[:, None]
-        cx = (Tu @ Kx) / sc[None, :]
-        return make_ss(a, b, cx, Tu @ Kw, Ts)
+        return self._controller(Kx, Kw, a)
 
-    # u = 0 is admissible: any level above ||P11|| (a frequency-sweep estimate with
-    # margin suffices, the Riccati test below decides) starts the bisection
-    hi = 2.0 * _p11_scale(P) + 1e-300
-    lo = max(g_min, hi * 1e-9)
-    best = test(hi)
-    steps = 1
-    while best is None and steps < 8:  # u = 0 is admissible, so this is rare
-        hi *= 4.0
-        best = test(hi)
-        steps += 1
-    if best is None:
-        raise SolverError("fast: no gamma level passed the full-information Riccati test "
-                          f"(last: {_why[-1] if _why else '?'}); try method='lmi'")
-    while hi / lo > 1.0 + gamma_tol and steps < max_steps:
-        g = np.sqrt(lo * hi)
-        Q = test(g)
-        steps += 1
-        if Q is None:
-            lo = g
-        else:
-            hi, best = g, Q
-    for _ in range(20):  # verify; back off if rounding fooled the test near the optimum
-        # with y = w and P22 = 0 the loop through Q's exact plant copy reduces to
-        # (A + B2 Kx, B1 + B2 Kw, C1 + D12 Kx, D11 + D12 Kw); _certify later checks
-        # the full interconnection independently
-        n = A.shape[0]
-        a_, b_, c_, d_ = ss_data(best)
-        cl = make_ss(a_, b_, S.C[:nz] + S.D[:nz, nw:] @ c_[:, :n] @ np.eye(n),
-                     S.D[:nz, :nw] + S.D[:nz, nw:] @ d_, Ts)
-        nrm = hinf_norm(cl) if _spectral_radius(np.asarray(cl.A)) < 1.0 else np.inf
-        if nrm <= hi * (1.0 + 1e-3):
-            return best, max(nrm, hi), steps
-        hi *= 1.0 + 10 * gamma_tol * 2 ** _
-        best = test(hi) or best
-        steps += 1
-    raise SolverError(f"fast: the full-information controller at gamma {hi:.6g} did not "
-                      "verify; try method='lmi'")
+    def achieved(self, Q: control.StateSpace) -> float:
+        """Norm of the loop through Q's plant copy, reduced exactly (P22 = 0, y = w)."""
+        S, nz, nw = self.S, self.nz, self.nw
+        a, b, c, d = ss_data(Q)
+        cl = make_ss(a, b, S.C[:nz] + S.D[:nz, nw:] @ c, S.D[:nz, :nw] + S.D[:nz, nw:] @ d,
+                     self.Ts)
+        return hinf_norm(cl) if _spectral_radius(a) < 1.0 else np.inf
+
+    def solve(self, gamma_tol: float = 1e-7,
+              max_steps: int = 80) -> tuple[control.StateSpace, float, float, int]:
+        """Bisection on the Riccati test, then the best verified controller near the edge.
+
+        Returns ``(Q, achieved, lower, steps)``: ``achieved`` is the recomputed norm
+        of the returned controller, ``lower`` the largest level the test rejected.
+        """
+        Q = self.exact_inverse()
+        if Q is not None:
+            return Q, 0.0, 0.0, 1
+        # A level counts as feasible only when verified: the Riccati test passes AND
+        # the central controller it yields achieves the level (recomputed norm). Near
+        # and below the optimum the symplectic pencil is nearly degenerate and the
+        # algebraic test alone accepts levels far below the optimum (measured: 1.69
+        # passed for an optimum of 2.94, its controller achieving 3.20) -- DESIGN.md
+        # section 7, trap 7.
+        cands: list[tuple[float, control.StateSpace]] = []
+
+        def feasible(g: float) -> bool:
+            Qg = self.test(g)
+            if Qg is None:
+                return False
+            nrm = self.achieved(Qg)
+            if np.isfinite(nrm):
+                cands.append((nrm, Qg))
+            return nrm <= g * (1.0 + 1e-9)
+
+        hi = 2.0 * _p11_scale(self.P) + 1e-300  # u = 0 is admissible: ||P11|| is feasible
+        lo = max(self.g_min, hi * 1e-9)
+        steps = 1
+        while not feasible(hi) and steps < 8:
+            hi *= 4.0
+            steps += 1
+        if not cands:
+            raise SolverError("fast: no gamma level passed the full-information Riccati test "
+                              f"(last: {self.why[-1] if self.why else '?'}); try method='lmi'")
+        # every verified controller tightens hi to its achieved norm
+        hi = min(hi, min(c[0] for c in cands))
+        while hi / lo > 1.0 + gamma_tol and steps < max_steps:
+            g = np.sqrt(lo * hi)
+            steps += 1
+            if feasible(g):
+                hi = min(g, min(c[0] for c in cands))
+            else:
+                lo = g
+        nrm, best_q = min(cands, key=lambda t: t[0])
+        return best_q, nrm, lo, steps
 
 
 # ----------------------------------------------------------------- the design
@@ -496,8 +514,9 @@ def _design(kind: str, model: ModalModel, C_perf: np.ndarray, E_ref: np.ndarray,
     plant = tracking_plant(N, C_perf, E_ref, W_f=Wf, W_e=We, tau=int(tau))
     t0 = time.perf_counter()
     if method == "fast":
-        Qw, claimed, iters = _fast_full_information(plant)
+        Qw, claimed, lower, iters = _FullInformation(plant).solve()
         status = "converged"
+        settings = {**settings, "gamma_rejected": float(lower)}
     else:
         res = hinfsyn(plant.sys, plant.nmeas, plant.ncon, method=method, solver=solver)
         Qw, claimed, iters, status = res.K, res.gamma, res.iterations, res.status
