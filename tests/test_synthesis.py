@@ -72,7 +72,7 @@ def test_sb10dd_riccati(sb10dd) -> None:
 
 @pytest.mark.xfail(strict=False, reason="measured: the elimination LMI optimum of SB10DD lies "
                    "at infinity in (R, S) (nearly singular Riccati solution Y); LMI+Clarabel "
-                   "certifies 111.3526 (5.3e-4 above gamma_opt), not 1e-5")
+                   "certifies 111.34-111.35 (4.5e-4 above gamma_opt), not 1e-5")
 def test_sb10dd_lmi(sb10dd) -> None:
     P, nm, nc = sb10dd
     r = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-6)
@@ -124,9 +124,9 @@ def test_random_plants_certified_default() -> None:
 
 
 @pytest.mark.xfail(strict=False, reason="measured on 200 plants: both methods returned on "
-                   "180, agreeing within 1e-4 on 112; LMI SolverError on 14, Riccati "
-                   "Certificate/InfeasibleError on 6; the LMI is above where its (R, S) optimum "
-                   "lies at infinity, Riccati is above on regularised singular plants")
+                   "190, agreeing within 1e-4 on 121; in all 69 others the LMI is above "
+                   "(median 7.9e-4, 18 above 1e-2: controller reconstruction); LMI SolverError "
+                   "on 8, Riccati InfeasibleError on 2 (singular plants)")
 def test_random_plants_agreement_default() -> None:
     stats = _run_random(range(40))
     assert not stats["disagree"] and not stats["fail"]["lmi"] and not stats["fail"]["riccati"]
@@ -157,8 +157,8 @@ def test_flexible_riccati(flexible) -> None:
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=False, reason="measured: low-pass case certified 1.8795329 vs Riccati "
-                   "1.8795331 but 48-84 s (not < 5 s) and status sometimes optimal_inaccurate; "
-                   "1e6-weight case: Clarabel fails in the elimination LMI")
+                   "1.8795331 but 14-84 s (not < 5 s) and status optimal_inaccurate; "
+                   "1e6-weight case: Clarabel fails in the elimination LMI (SolverError)")
 def test_flexible_lmi(flexible) -> None:
     name, P, nm, nc = flexible
     rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
