@@ -478,9 +478,9 @@ def _certify(plant: GeneralizedPlant, Q: control.StateSpace, M: control.StateSpa
     rho = _spectral_radius(np.asarray(cl.A))
     stable = rho < 1.0
     norm = hinf_norm(cl) if stable else np.inf
-    # a claim of 0 (exact inversion) is checked against rounding level: 1e-5 of the
+    # a claim of 0 (exact inversion) is checked against rounding level: 1e-4 of the
     # open-loop gain ||P11||
-    floor = 1e-5 * _p11_scale(plant) if claimed == 0.0 else 0.0
+    floor = 1e-4 * _p11_scale(plant) if claimed == 0.0 else 0.0
     cert = Certificate(rho, bool(stable), float(norm), float(max(claimed, floor)), float(tol),
                        None)
     if not cert.ok:

@@ -66,8 +66,18 @@ def _imag_axis_freqs(a, b, c, d, gamma: float) -> np.ndarray:
     return np.unique(np.round(w, 14))
 
 
-def _hinf_continuous(a, b, c, d, rtol: float) -> tuple[float, float]:
-    """Return ``(norm, peak frequency)`` of a stable continuous system."""
+def _hinf_continuous(a, b, c, d, rtol: float, sig: Any = None) -> tuple[float, float]:
+    """Return ``(norm, peak frequency)`` of a stable continuous system.
+
+    ``sig(omega)`` evaluates the largest singular value; by default on ``(a, b, c, d)``.
+    For a discrete system mapped by the bilinear transform, the caller passes the
+    evaluation of the *original* discrete realisation at ``z = (1 + j w)/(1 - j w)``:
+    the mapped realisation only locates the crossing frequencies, and near z = 1 it
+    can be too ill-conditioned to give values (measured: 7.03 for a true 0.31).
+    """
+    if sig is None:
+        def sig(w: float) -> float:
+            return sigma_max(a, b, c, d, w)
     n = a.shape[0]
     dnorm = float(np.linalg.norm(d, 2)) if d.size else 0.0
     if n == 0 or b.size == 0 or c.size == 0:
@@ -79,7 +89,7 @@ def _hinf_continuous(a, b, c, d, rtol: float) -> tuple[float, float]:
     cand += list(np.abs(poles))
     best, wbest = dnorm, np.inf
     for w in cand:
-        v = sigma_max(a, b, c, d, w)
+        v = sig(w)
         if v > best:
             best, wbest = v, w
     if best == 0.0:
@@ -96,7 +106,7 @@ def _hinf_continuous(a, b, c, d, rtol: float) -> tuple[float, float]:
             mids = 0.5 * (ws[:-1] + ws[1:])
         improved = False
         for wm in mids:
-            v = sigma_max(a, b, c, d, wm)
+            v = sig(wm)
             if v > best:
                 best, wbest, improved = v, wm, True
         if not improved:
@@ -105,7 +115,7 @@ def _hinf_continuous(a, b, c, d, rtol: float) -> tuple[float, float]:
     # pushed off the axis when gamma is just below the peak).
     if np.isfinite(wbest):
         lo, hi = (0.0, 1e-6) if wbest == 0 else (wbest * (1 - 1e-3), wbest * (1 + 1e-3))
-        res = minimize_scalar(lambda x: -sigma_max(a, b, c, d, x), bounds=(lo, hi),
+        res = minimize_scalar(lambda x: -sig(x), bounds=(lo, hi),
                               method="bounded", options={"xatol": 1e-12 * max(1.0, hi)})
         if -res.fun > best:
             best, wbest = float(-res.fun), float(res.x)
@@ -155,11 +165,30 @@ def hinf_norm(sys: Any, *, rtol: float = 1e-9) -> float:
     if a.shape[0] and spectral_bound(a, disc) >= (1.0 if disc else 0.0):
         return np.inf
     a, b, c = _balance(a, b, c)
+    sig = _discrete_sigma(a, b, c, d) if disc else None
     if disc:
         a, b, c, d = bilinear_d2c(a, b, c, d)
     if a.shape[0] and spectral_bound(a, False) >= 0.0:
         return np.inf
-    return float(_hinf_continuous(a, b, c, d, rtol)[0])
+    return float(_hinf_continuous(a, b, c, d, rtol, sig)[0])
+
+
+def _discrete_sigma(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> Any:
+    """sigma_max of the discrete system at the image ``z = (1 + j w)/(1 - j w)`` of ``s = j w``."""
+    n = a.shape[0]
+
+    def sig(w: float) -> float:
+        z = (1.0 + 1j * w) / (1.0 - 1j * w) if np.isfinite(w) else -1.0 + 0j
+        if n == 0:
+            g = d.astype(complex)
+        else:
+            try:
+                g = d + c @ np.linalg.solve(z * np.eye(n) - a, b)
+            except np.linalg.LinAlgError:
+                return np.inf
+        return float(np.linalg.norm(g, 2)) if g.size else 0.0
+
+    return sig
 
 
 def _balance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -184,9 +213,10 @@ def hinf_norm_peak(sys: control.StateSpace, *, rtol: float = 1e-9) -> tuple[floa
     if a.shape[0] and spectral_bound(a, disc) >= (1.0 if disc else 0.0):
         return np.inf, np.nan
     a, b, c = _balance(a, b, c)
+    sig = _discrete_sigma(a, b, c, d) if disc else None
     if disc:
         a, b, c, d = bilinear_d2c(a, b, c, d)
-    val, w = _hinf_continuous(a, b, c, d, rtol)
+    val, w = _hinf_continuous(a, b, c, d, rtol, sig)
     if disc:
         w = 2.0 * np.arctan(w) if np.isfinite(w) else np.pi
     return float(val), float(w)
