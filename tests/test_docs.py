@@ -165,7 +165,6 @@ KNOWN_VIOLATIONS: dict[str, str] = {
     "spatial_hinf.synthesis.result.HinfResult": "cites nothing (paper eq. 7 / Sec. 4.2)",
     "spatial_hinf.synthesis._common.lft": "cites nothing",
     # not yet in any checked namespace; listed so that exporting them keeps CI green
-    "spatial_hinf.identification.fit_modal": "Parameters section misses n_upper",
     "spatial_hinf.identification.ModeFit": "cites nothing",
     "spatial_hinf.shapes.ShapeFit": "cites nothing",
     "spatial_hinf.shapes.beam_function": "cites nothing",
