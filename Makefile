@@ -1,6 +1,9 @@
 # Two commands for users: `make demo` (the wafer-stage study) and `make test`.
 # Each creates its own virtual environment in .venv and installs what it needs.
 PYTHON ?= python3
+# the problems are small: one BLAS thread is faster than two on a loaded 2-core machine
+export OPENBLAS_NUM_THREADS ?= 1
+export OMP_NUM_THREADS ?= 1
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 OUT    ?= demo_out

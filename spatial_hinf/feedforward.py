@@ -60,10 +60,12 @@ PAPER_WE_HEAD = 20.0
 
 
 def default_reference_weight() -> control.StateSpace:
-    """The library's default ``W_r0``: 1 kHz low-pass times ``((s + 2pi 300)/(s + 2pi 3))^2``.
+    """The library's default ``W_r0``: 1 kHz low-pass times ``((s + 2pi 300)/(s + 2pi 1))^2``.
 
-    DC gain 1e4. DESIGN.md section 7, trap 4: the literal paper weight ``f_1``
-    (:func:`spatial_hinf.plant.lowpass2`) leaves low frequencies unconstrained
+    DC gain 9e4 (DESIGN.md suggests 1e6 with a 0.3 Hz pole; that weight's slow pole
+    defeats the full-information Riccati in double precision, and 9e4 already
+    gives a DC tracking error below 1e-6). DESIGN.md section 7, trap 4: the literal
+    paper weight ``f_1`` (:func:`spatial_hinf.plant.lowpass2`) leaves low frequencies unconstrained
     and accepts a percent-level static error; this boost forces accurate
     low-frequency tracking (paper Sec. 4.2: shape ``f_i`` like the reference
     spectrum).
@@ -72,7 +74,7 @@ def default_reference_weight() -> control.StateSpace:
     -------
     control.StateSpace
     """
-    return reference_weight(1000.0, 300.0, 3.0, 2)
+    return reference_weight(1000.0, 300.0, 1.0, 2)
 
 
 def _dlsim(sys: control.StateSpace, u: np.ndarray) -> np.ndarray:
@@ -274,6 +276,23 @@ class _FullInformation:
                 hi = min(g, min(c[0] for c in cands))
             else:
                 lo = g
+        # The test is least reliable right at the edge (a false rejection there leaves
+        # lo above the optimum): minimise the verified norm of the central controller
+        # over levels just around the bracket as well, and keep the best.
+        a_, b_ = np.log(lo * 0.999), np.log(hi * 1.001)
+        phi = (np.sqrt(5.0) - 1.0) / 2.0
+        for _ in range(16):
+            c_, d_ = b_ - phi * (b_ - a_), a_ + phi * (b_ - a_)
+            vals = []
+            for g in (np.exp(c_), np.exp(d_)):
+                n0 = len(cands)
+                feasible(g)
+                vals.append(cands[-1][0] if len(cands) > n0 else np.inf)
+            steps += 2
+            if vals[0] <= vals[1]:
+                b_ = d_
+            else:
+                a_ = c_
         nrm, best_q = min(cands, key=lambda t: t[0])
         return best_q, nrm, lo, steps
 
@@ -457,6 +476,39 @@ def load_design(path: str | os.PathLike, *, rtol: float = 1e-6) -> FeedforwardDe
                              h["status"], float(h["wall_time"]), h["settings"])
 
 
+def _loop_norm(plant: GeneralizedPlant, Q: control.StateSpace,
+               cl: control.StateSpace) -> float:
+    """``||F_l(P, Q)||_inf`` recomputed by :func:`hinf_norm` on a verified reduction.
+
+    ``P12 Q`` cancels ``P11`` to ~1e-6 at low frequency (the tracking the design is
+    for), so any evaluation of the full loop -- whose realisation holds Q's copy of
+    the plant -- carries rounding noise of ~1e-11 ``||P11||`` amplified by the slow
+    poles (measured: 4.3, 1.0 and 1.2 for the same point from three realisations).
+    When the plant measures the reference itself (``C2 = 0``, ``D21 = I``,
+    ``D22 = 0``) and Q is, to rounding, an exact copy of the plant driven by its own
+    output (``A_Q = A + B2 C_Q``, ``B_Q = B1 + B2 D_Q`` -- both checked here on the
+    matrices), the copy's error states are uncontrollable and
+    ``F_l(P, Q) = (A_Q, B_Q, C1 + D12 C_Q, D11 + D12 D_Q)`` exactly; the norm is
+    computed on that. Otherwise on the full loop.
+    """
+    S = plant.sys
+    nw, nz = plant.n_w, plant.n_z
+    A, B, C, D = ss_data(S)
+    B1, B2, C1, D11, D12 = B[:, :nw], B[:, nw:], C[:nz], D[:nz, :nw], D[:nz, nw:]
+    C2, D21, D22 = C[nz:], D[nz:, :nw], D[nz:, nw:]
+    aq, bq, cq, dq = ss_data(Q)
+    structured = (np.all(C2 == 0) and np.all(D22 == 0) and D21.shape == (nw, nw)
+                  and np.array_equal(D21, np.eye(nw)) and aq.shape == A.shape)
+    if structured:
+        ra = np.linalg.norm(aq - A - B2 @ cq) / max(np.linalg.norm(A) + np.linalg.norm(
+            B2 @ cq), 1e-300)
+        rb = np.linalg.norm(bq - B1 - B2 @ dq) / max(np.linalg.norm(B1) + np.linalg.norm(
+            B2 @ dq), 1e-300)
+        if max(ra, rb) < 1e-10:
+            return hinf_norm(make_ss(aq, bq, C1 + D12 @ cq, D11 + D12 @ dq, S.dt))
+    return hinf_norm(cl)
+
+
 def _p11_scale(plant: GeneralizedPlant) -> float:
     """Peak gain of ``P11`` on a frequency grid (the open-loop, ``u = 0`` norm)."""
     S = plant.sys
@@ -477,7 +529,7 @@ def _certify(plant: GeneralizedPlant, Q: control.StateSpace, M: control.StateSpa
     cl = plant.lft(Q)
     rho = _spectral_radius(np.asarray(cl.A))
     stable = rho < 1.0
-    norm = hinf_norm(cl) if stable else np.inf
+    norm = _loop_norm(plant, Q, cl) if stable else np.inf
     # a claim of 0 (exact inversion) is checked against rounding level: 1e-4 of the
     # open-loop gain ||P11||
     floor = 1e-4 * _p11_scale(plant) if claimed == 0.0 else 0.0

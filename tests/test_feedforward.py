@@ -134,18 +134,121 @@ def test_feedback_stabilises_truth_and_tau_horizon(ws, model):
         simulate(RigidBodyFeedforward(model, Ts, tau=10 ** 6), ws, ref, rho)
 
 
-@pytest.mark.slow
-def test_global_design_certified_on_truth_model(ws, model):
-    """Issue 6: default global design is certified, tracks at DC and does not drift."""
+# ------------------------------------------------------------------ designs
+@pytest.fixture(scope="module")
+def truth_shapes(ws):
+    return lambda xy: ws.truth_shapes(xy, 9)
+
+
+@pytest.fixture(scope="module")
+def global_design(ws, model, truth_shapes):
     from spatial_hinf import design_global_feedforward
 
-    d = design_global_feedforward(model, lambda xy: ws.truth_shapes(xy, 9), ws.wafer)
+    return design_global_feedforward(model, truth_shapes, ws.wafer)
+
+
+def test_global_design_certified(global_design):
+    """Issue 6, criterion 1: certified, K and G_eta K stable, dc_error < 1e-4."""
+    d = global_design
     assert d.certificate.ok and d.certificate.stable
+    assert d.certificate.norm == d.gamma
+    assert np.max(np.abs(np.linalg.eigvals(d.K.A))) < 1
     assert d.dc_error < 1e-4
-    r = np.ones(30000)  # 3 s step
-    u = d.apply(r)
-    G = design_model(model, Ts, cancel_sampling_zeros=False)
+    assert d.method == "fast" and d.settings["iterations"] > 0
+
+
+def test_three_feedbacks_same_gamma(ws, model, truth_shapes, global_design):
+    """Issue 6, criterion 3: the coprime factorisation is exact -- gamma does not depend on F."""
+    from spatial_hinf import design_global_feedforward
+    from spatial_hinf.plant import _rigid_feedback
+
+    G = design_model(model, Ts)
+    for bw in (10.0, 80.0):
+        d = design_global_feedforward(model, truth_shapes, ws.wafer,
+                                      F=_rigid_feedback(model, G, bandwidth_hz=bw))
+        assert d.gamma == pytest.approx(global_design.gamma, rel=1e-6)
+
+
+def test_step_response_no_drift(model, global_design):
+    """Issue 6, criterion 1: a 3 s step through apply() keeps the heave error < 1e-6."""
     from spatial_hinf.feedforward import _dlsim
 
-    eta = _dlsim(G, u)
+    u = global_design.apply(np.ones(30000))
+    eta = _dlsim(design_model(model, Ts, cancel_sampling_zeros=False), u)
     assert abs(eta[-1, 0] - 1.0) < 1e-6
+    assert np.max(np.abs(eta[-5000:, 0] - 1.0)) < 1e-6
+
+
+def test_save_load_roundtrip(tmp_path, global_design):
+    from spatial_hinf import CertificateError, load_design
+
+    path = global_design.save(tmp_path / "ff")
+    back = load_design(path)
+    assert back.gamma == pytest.approx(global_design.gamma, rel=1e-9)
+    r = np.linspace(0, 1, 500)
+    assert np.allclose(back.apply(r), global_design.apply(r))
+    # a tampered controller does not load
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["Q_D"] = arrays["Q_D"] * 1.5
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(CertificateError):
+        load_design(tmp_path / "bad.npz")
+
+
+def test_paper_weights_show_large_dc_error(ws, model, truth_shapes):
+    """Issue 6, criterion 1 / DESIGN.md trap 4: the literal f_1 accepts a large DC error."""
+    from spatial_hinf import design_global_feedforward
+
+    with pytest.warns(RuntimeWarning, match="W_r0"):
+        d = design_global_feedforward(model, truth_shapes, ws.wafer, paper_weights=True)
+    assert d.certificate.ok
+    assert d.dc_error > 1e-2
+
+
+def test_local_design_exact_at_points_global_better_on_wafer(ws, model, truth_shapes,
+                                                            global_design):
+    """Issue 6, criterion 4: each design wins its own objective (frequency-domain check)."""
+    from spatial_hinf import design_local_feedforward, spatial_factor, spatial_gram
+
+    loc = design_local_feedforward(model, ws.local_sensor_xy)
+    assert loc.certificate.ok
+    Lt = spatial_factor(spatial_gram(truth_shapes, ws.wafer, quadrature="trapezoid"))
+    Lbar = model.L_hat[:4]
+    G = design_model(model, Ts)
+    E0 = np.zeros((9, 1))
+    E0[0] = 1.0
+    f = np.linspace(1.0, 2000.0, 200)
+    worse_local, worse_wafer = [], []
+    for d in (global_design, loc):
+        el, ew = [], []
+        for fk in f:
+            z = np.exp(2j * np.pi * fk * Ts)
+            e = z ** -d.tau * E0 - G(z) @ d.K(z)  # modal error per unit (previewed) r
+            el.append(np.linalg.norm(Lbar @ e))
+            ew.append(np.linalg.norm(Lt @ e))
+        worse_local.append(max(el))
+        worse_wafer.append(max(ew))
+    assert worse_local[1] < worse_local[0]  # local design: smaller error at the 4 points
+    assert worse_wafer[0] < worse_wafer[1]  # global design: smaller spatial error
+
+
+def test_gamma_non_increasing_in_tau(ws, model, truth_shapes):
+    """Issue 6, criterion 2 (fast subset; tau = 2..50 in the slow variant)."""
+    from spatial_hinf import design_global_feedforward
+
+    g = [design_global_feedforward(model, truth_shapes, ws.wafer, tau=t).gamma
+         for t in (2, 3, 5, 10)]
+    assert all(b <= a * (1 + 1e-6) for a, b in zip(g, g[1:], strict=False))
+
+
+@pytest.mark.slow
+def test_gamma_non_increasing_in_tau_full(ws, model, truth_shapes):
+    from spatial_hinf import design_global_feedforward
+
+    Lt = None
+    g = []
+    for t in range(2, 51):
+        d = design_global_feedforward(model, truth_shapes, ws.wafer, tau=t, Lt=Lt)
+        g.append(d.gamma)
+    assert all(b <= a * (1 + 1e-6) for a, b in zip(g, g[1:], strict=False))
