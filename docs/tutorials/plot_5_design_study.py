@@ -67,7 +67,7 @@ predictor = model.select(outputs=range(4))
 # a dict, whose items become the columns of the table.
 def design_point(tau: int, alpha: float, fc: float) -> dict:
     W_e = np.diag([alpha] * 4 + [1.0] * (model.n_modes - 4))
-    W_r0 = reference_weight(fc, 300.0, 3.0, 2)
+    W_r0 = reference_weight(fc, 300.0, 1.0, 2)   # the default boost, cut-off fc
     d = design_global_feedforward(model, shapes, ws.wafer, tau=tau, Ts=TS, W_e=W_e,
                                   W_r0=W_r0)
     sim = simulate(d, ws, ref, rho, feedback=feedback, predictor=predictor)
