@@ -47,7 +47,7 @@ from spatial_hinf.wafer_stage import WaferStage
 
 FAST = os.environ.get("SPATIAL_HINF_FAST", "") not in ("", "0")
 TS = 1e-4
-GRID = ({"tau": [5, 8], "alpha": [20.0], "fc": [1000.0]} if FAST else
+GRID = ({"tau": [5], "alpha": [20.0], "fc": [1000.0]} if FAST else
         {"tau": [2, 3, 5, 8], "alpha": [1.0, 20.0, 100.0], "fc": [500.0, 1000.0, 2000.0]})
 
 ws = WaferStage()
