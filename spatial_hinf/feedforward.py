@@ -44,7 +44,7 @@ from .plant import (
     tracking_plant,
 )
 from .synthesis import hinf_norm, hinfsyn
-from .synthesis._common import make_ss, ss_data
+from .synthesis._common import bilinear_c2d, make_ss, ss_data
 from .synthesis.result import Certificate
 
 __all__ = [
@@ -59,22 +59,53 @@ __all__ = [
 PAPER_WE_HEAD = 20.0
 
 
-def default_reference_weight() -> control.StateSpace:
-    """The library's default ``W_r0``: 1 kHz low-pass times ``((s + 2pi 300)/(s + 2pi 1))^2``.
+#: Default boost ``((s + 2 pi f_boost)/(s + 2 pi f_low))^order``: DC gain 1e6 (DESIGN.md).
+DEFAULT_BOOST = (300.0, 0.3, 2)
 
-    DC gain 9e4 (DESIGN.md suggests 1e6 with a 0.3 Hz pole; that weight's slow pole
-    defeats the full-information Riccati in double precision, and 9e4 already
-    gives a DC tracking error below 1e-6). DESIGN.md section 7, trap 4: the literal
-    paper weight ``f_1`` (:func:`spatial_hinf.plant.lowpass2`) leaves low frequencies unconstrained
-    and accepts a percent-level static error; this boost forces accurate
-    low-frequency tracking (paper Sec. 4.2: shape ``f_i`` like the reference
-    spectrum).
+
+def default_reference_weight() -> control.StateSpace:
+    """The default ``W_r0``: 1 kHz low-pass times ``((s + 2pi 300)/(s + 2pi 0.3))^2``.
+
+    DC gain 1e6. DESIGN.md section 7, trap 4: the literal paper weight ``f_1``
+    (:func:`spatial_hinf.plant.lowpass2`) leaves low frequencies unconstrained and
+    accepts a percent-level static error; this boost forces accurate low-frequency
+    tracking (paper Sec. 4.2: shape ``f_i`` like the reference spectrum).
+
+    When ``W_r0`` is left at its default, the designs keep the boost ``b`` out of
+    the control path exactly (``Q = b^{-1} Q'``, see
+    :func:`spatial_hinf.plant.tracking_plant`); passing this filter explicitly
+    puts it on both paths, which conditions the Riccati equations far worse.
 
     Returns
     -------
     control.StateSpace
+        Continuous-time SISO weight.
     """
-    return reference_weight(1000.0, 300.0, 1.0, 2)
+    return reference_weight(1000.0, *DEFAULT_BOOST)
+
+
+def _inverse(sys: control.StateSpace) -> control.StateSpace:
+    """Inverse of a biproper system ``(A, B, C, D)`` with invertible ``D``."""
+    a, b, c, d = ss_data(sys)
+    di = np.linalg.inv(d)
+    return make_ss(a - b @ di @ c, b @ di, -di @ c, di, sys.dt)
+
+
+def _weights(W_r0: Any, paper_weights: bool, Ts: float) -> tuple[Any, Any, Any]:
+    """``(W_f, W_u, prefilter)`` in discrete time for the tracking plant."""
+    if W_r0 is not None:
+        return _discrete_weight("W_r0", W_r0, Ts, siso=True), None, None
+    lp = control.sample_system(lowpass2(1000.0), Ts, method="zoh")
+    if paper_weights:
+        return lp, None, None
+    fb, fl, order = DEFAULT_BOOST
+    boost = control.ss(control.tf([1.0, 2 * np.pi * fb], [1.0, 2 * np.pi * fl]))
+    # Tustin keeps the boost biproper and minimum phase, so b^-1 is stable
+    bd = make_ss(*bilinear_c2d(*ss_data(boost), scale=2.0 / Ts), Ts)
+    b = bd
+    for _ in range(order - 1):
+        b = b * bd
+    return lp * b, lp, _inverse(b)
 
 
 def _dlsim(sys: control.StateSpace, u: np.ndarray) -> np.ndarray:
@@ -121,13 +152,22 @@ def _dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     q, _ = np.linalg.qr(H[:, -m:], mode="complete")
     H = q[:, m:].T @ H[:, :2 * n]
     J = q[:, m:].T @ J[:, :2 * n]
-    _, _, alpha, beta, _, Z = sla.ordqz(H, J, sort="iuc", output="real")
+    try:
+        _, _, alpha, beta, _, Z = sla.ordqz(H, J, sort="iuc", output="real")
+    except ValueError:
+        # the real reordering can fail to swap nearly equal 2x2 blocks; the complex
+        # Schur form swaps 1x1 blocks, which always succeeds in practice
+        _, _, alpha, beta, _, Z = sla.ordqz(H, J, sort="iuc", output="complex")
     lam = np.abs(alpha) / np.maximum(np.abs(beta), 1e-300)
-    inner = np.sort(lam)[:n]
-    if inner.max() >= 1.0 - 1e-12 or np.sort(lam)[n] <= 1.0 + 1e-12:
+    # Exactly n eigenvalues must lie inside the unit circle. Eigenvalues very close to
+    # it are not rejected here: the caller verifies every controller it builds, which
+    # is the reliable test near the optimum (DESIGN.md section 7, trap 7).
+    if int(np.sum(lam < 1.0)) != n:
         raise np.linalg.LinAlgError("symplectic pencil has eigenvalues on the unit circle")
     U11, U21 = Z[:n, :n], Z[n:, :n]
     X = np.linalg.solve(U11.T, U21.T).T
+    if np.iscomplexobj(X):
+        X = X.real
     return 0.5 * (X + X.T)
 
 
@@ -310,8 +350,15 @@ class FeedforwardDesign:
         Discrete controller from the reference ``r_0`` fed ``tau`` samples ahead
         to the actuator forces, ``K = M Q`` (for analysis and export; run it with
         :meth:`apply`, which keeps the cascade).
-    Q, M : control.StateSpace
-        The designed stable parameter and the coprime factor (``K = M Q``).
+    Q : control.StateSpace
+        The designed stable parameter ``Q'`` (inputs: the plant's measurement ``w``).
+    M : control.StateSpace
+        The coprime factor (``K = M Q``).
+    prefilter : control.StateSpace or None
+        ``b^{-1}`` of the default weight split (``Q = Q' b^{-1}``), per channel.
+    input_map : numpy.ndarray
+        Reference ``r_0`` to the plant's ``w`` (identity globally, ``L_bar`` rows
+        of the reference modes locally).
     gamma : float
         Certified ``||T_w||_inf`` (independently recomputed).
     certificate : Certificate
@@ -339,6 +386,8 @@ class FeedforwardDesign:
     K: control.StateSpace
     Q: control.StateSpace
     M: control.StateSpace
+    prefilter: control.StateSpace | None
+    input_map: np.ndarray
     gamma: float
     certificate: Certificate
     dc_error: float
@@ -362,17 +411,22 @@ class FeedforwardDesign:
         Returns
         -------
         numpy.ndarray, shape (n_samples, n_ref)
+
+        Raises
+        ------
+        InputError
+            On a wrong number of reference channels or non-finite values.
         """
         r = as_array("r", r, ndim=(1, 2))
         r2 = r[:, None] if r.ndim == 1 else r
-        if r2.shape[1] != self.Q.ninputs:
-            raise fail("r", f"{self.Q.ninputs} reference channel(s)", r2.shape[1])
+        if r2.shape[1] != self.input_map.shape[1]:
+            raise fail("r", f"{self.input_map.shape[1]} reference channel(s)", r2.shape[1])
         k = np.arange(r2.shape[0]) + self.tau + (0.5 if self.half_sample else 0.0)
         idx = np.arange(r2.shape[0])
         return np.column_stack([np.interp(k, idx, r2[:, j]) for j in range(r2.shape[1])])
 
     def apply(self, r: np.ndarray) -> np.ndarray:
-        """Actuator forces for a reference, run as the cascade ``Q -> M`` (trap 6).
+        """Actuator forces for a reference, run as the cascade ``b^-1 -> Q -> M`` (trap 6).
 
         Parameters
         ----------
@@ -384,8 +438,10 @@ class FeedforwardDesign:
         -------
         numpy.ndarray, shape (n_samples, n_u)
         """
-        v = _dlsim(self.Q, self.reference_ahead(r))
-        return _dlsim(self.M, v)
+        w = self.reference_ahead(r) @ self.input_map.T
+        if self.prefilter is not None:
+            w = _dlsim(self.prefilter, w)
+        return _dlsim(self.M, _dlsim(self.Q, w))
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write controller, plant, settings and certificate to one ``.npz`` file.
@@ -406,9 +462,13 @@ class FeedforwardDesign:
         if path.suffix != ".npz":
             path = path.with_suffix(path.suffix + ".npz")
         arrays: dict[str, np.ndarray] = {}
-        for name, sys in (("Q", self.Q), ("M", self.M), ("K", self.K), ("P", self.plant.sys)):
+        systems = [("Q", self.Q), ("M", self.M), ("K", self.K), ("P", self.plant.sys)]
+        if self.prefilter is not None:
+            systems.append(("prefilter", self.prefilter))
+        for name, sys in systems:
             for part, m in zip("ABCD", ss_data(sys), strict=True):
                 arrays[f"{name}_{part}"] = m
+        arrays["input_map"] = self.input_map
         header = {
             "format": "spatial_hinf.FeedforwardDesign/1", "kind": self.kind, "tau": self.tau,
             "Ts": self.Ts, "half_sample": self.half_sample, "method": self.method,
@@ -467,11 +527,13 @@ def load_design(path: str | os.PathLike, *, rtol: float = 1e-6) -> FeedforwardDe
 
     plant = GeneralizedPlant(sys("P"), int(h["nmeas"]), int(h["ncon"]))
     Q, M, K = sys("Q"), sys("M"), sys("K")
+    pre = sys("prefilter") if "prefilter_A" in mats else None
     cert = _certify(plant, Q, M, h["gamma"], rtol)
     if abs(cert.norm - h["gamma"]) > rtol * h["gamma"]:
         raise CertificateError(f"{path}: stored gamma {h['gamma']:.9g} but the stored "
                                f"controller achieves {cert.norm:.9g}")
-    return FeedforwardDesign(h["kind"], K, Q, M, float(cert.norm), cert, float(h["dc_error"]),
+    return FeedforwardDesign(h["kind"], K, Q, M, pre, mats["input_map"], float(cert.norm),
+                             cert, float(h["dc_error"]),
                              plant, int(h["tau"]), Ts, bool(h["half_sample"]), h["method"],
                              h["status"], float(h["wall_time"]), h["settings"])
 
@@ -547,7 +609,7 @@ _METHODS = ("lmi", "riccati", "fast")
 def _design(kind: str, model: ModalModel, C_perf: np.ndarray, E_ref: np.ndarray,
             input_map: np.ndarray, *, tau: int, Ts: float, W_r0: Any, W_e: Any, method: str,
             F: np.ndarray | None, cancel_sampling_zeros: bool, settings: dict,
-            solver: str = "CLARABEL") -> FeedforwardDesign:
+            paper_weights: bool = False, solver: str = "CLARABEL") -> FeedforwardDesign:
     if not isinstance(model, ModalModel):
         raise fail("model", "a ModalModel", type(model).__name__)
     if not isinstance(tau, (int, np.integer)) or isinstance(tau, bool) or tau < 0:
@@ -556,14 +618,14 @@ def _design(kind: str, model: ModalModel, C_perf: np.ndarray, E_ref: np.ndarray,
         raise fail("method", "one of " + ", ".join(map(repr, _METHODS)), repr(method))
     Ts = check_positive("Ts", Ts)
     G = design_model(model, Ts, cancel_sampling_zeros=cancel_sampling_zeros)
-    Wf = _discrete_weight("W_r0", W_r0, Ts, siso=True)
+    Wf, Wu, pre = _weights(W_r0, paper_weights, Ts)
     if isinstance(W_e, (control.StateSpace, control.TransferFunction)):
         We = _discrete_weight("W_e", control.ss(W_e), Ts, siso=False)
     else:
         We = as_array("W_e", W_e, shape=(None, C_perf.shape[0]))
     F = _rigid_feedback(model, G) if F is None else F
     N, M = coprime_factors(G, F)
-    plant = tracking_plant(N, C_perf, E_ref, W_f=Wf, W_e=We, tau=int(tau))
+    plant = tracking_plant(N, C_perf, E_ref, W_f=Wf, W_e=We, tau=int(tau), W_u=Wu)
     t0 = time.perf_counter()
     if method == "fast":
         Qw, claimed, lower, iters = _FullInformation(plant).solve()
@@ -574,20 +636,24 @@ def _design(kind: str, model: ModalModel, C_perf: np.ndarray, E_ref: np.ndarray,
         Qw, claimed, iters, status = res.K, res.gamma, res.iterations, res.status
     wall = time.perf_counter() - t0
     cert = _certify(plant, Qw, M, claimed, 1e-3)
+    n_w = input_map.shape[0]
+    if pre is not None:
+        pre = pre if n_w == 1 else control.append(*([pre] * n_w))
+        pre = make_ss(*ss_data(pre), Ts)
+    Qrun = Qw if pre is None else Qw * pre  # r0 -> v: the prefilter b^-1, then Q'
     # N Q stable = G_eta K stable (Bezout); dc tracking error of the unweighted loop
-    NQ = N * Qw
-    dc = np.linalg.norm(E_ref - C_perf @ _dc_gain(NQ), 2) / np.linalg.norm(E_ref, 2)
-    aq, bq, cq, dq = ss_data(Qw)
-    Q = make_ss(aq, bq @ input_map, cq, dq @ input_map, Ts)
-    K = M * Q
+    dc = np.linalg.norm(E_ref - C_perf @ _dc_gain(N * Qrun), 2) / np.linalg.norm(E_ref, 2)
+    aq, bq, cq, dq = ss_data(Qrun)
+    K = M * make_ss(aq, bq @ input_map, cq, dq @ input_map, Ts)
     if dc > 1e-3:
         warnings.warn(f"{kind} design tracks with a {dc:.2e} relative DC error (> 1e-3): "
-                      "raise the low-frequency gain of W_r0, e.g. "
-                      "spatial_hinf.plant.reference_weight(f_low=3.0)", RuntimeWarning,
-                      stacklevel=3)
+                      "raise the low-frequency gain of W_r0 (leave W_r0=None for the "
+                      "boosted default, or use spatial_hinf.plant.reference_weight)",
+                      RuntimeWarning, stacklevel=3)
     settings = {**settings, "tau": int(tau), "Ts": Ts, "method": method,
                 "cancel_sampling_zeros": bool(cancel_sampling_zeros), "iterations": int(iters)}
-    return FeedforwardDesign(kind, K, Q, M, cert.norm, cert, float(dc), plant, int(tau), Ts,
+    return FeedforwardDesign(kind, K, Qw, M, pre, np.asarray(input_map, dtype=float),
+                             cert.norm, cert, float(dc), plant, int(tau), Ts,
                              bool(cancel_sampling_zeros), method, status, wall, settings)
 
 
@@ -662,14 +728,13 @@ def design_global_feedforward(model: ModalModel, shapes: Any, domain: Any, *, ta
     refs = list(ref_modes)
     if not refs or min(refs) < 0 or max(refs) >= n:
         raise fail("ref_modes", f"mode indices in [0, {n})", refs)
-    W_r0 = (lowpass2(1000.0) if paper_weights else default_reference_weight()) \
-        if W_r0 is None else W_r0
     W_e = _paper_We(n) if W_e is None else W_e
     settings = {"paper_weights": bool(paper_weights), "ref_modes": refs,
                 "quadrature": quadrature}
     return _design("global", model, Lt, Lt[:, refs], np.eye(len(refs)), tau=tau, Ts=Ts,
                    W_r0=W_r0, W_e=W_e, method=method, F=F,
-                   cancel_sampling_zeros=cancel_sampling_zeros, settings=settings)
+                   cancel_sampling_zeros=cancel_sampling_zeros, settings=settings,
+                   paper_weights=paper_weights)
 
 
 def design_local_feedforward(model: ModalModel, points: np.ndarray, *, shapes: Any = None,
@@ -718,13 +783,12 @@ def design_local_feedforward(model: ModalModel, points: np.ndarray, *, shapes: A
     else:
         Lbar = as_array("shapes(points)", shapes(pts), shape=(len(pts), model.n_modes))
     refs = list(ref_modes)
-    W_r0 = (lowpass2(1000.0) if paper_weights else default_reference_weight()) \
-        if W_r0 is None else W_r0
     W_e = np.eye(len(pts)) if W_e is None else W_e
     settings = {"paper_weights": bool(paper_weights), "ref_modes": refs,
                 "points": pts.tolist()}
     return _design("local", model, Lbar, np.eye(len(pts)), Lbar[:, refs], tau=tau, Ts=Ts,
                    W_r0=W_r0, W_e=W_e, method=method, F=F,
-                   cancel_sampling_zeros=cancel_sampling_zeros, settings=settings)
+                   cancel_sampling_zeros=cancel_sampling_zeros, settings=settings,
+                   paper_weights=paper_weights)
 
 

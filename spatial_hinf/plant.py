@@ -350,7 +350,8 @@ def _blocks(*systems: control.StateSpace, dt: float) -> tuple[np.ndarray, ...]:
 
 def tracking_plant(N: control.StateSpace, C_perf: np.ndarray, E_ref: np.ndarray, *,
                    W_f: control.StateSpace, W_e: np.ndarray | control.StateSpace,
-                   tau: int, commute: bool = True) -> GeneralizedPlant:
+                   tau: int, commute: bool = True,
+                   W_u: control.StateSpace | None = None) -> GeneralizedPlant:
     """Preview tracking plant ``z = W_e (E_ref z^-tau W w - C_perf N u)``.
 
     With ``commute`` (``W_f`` SISO, applied to every reference channel) the weight
@@ -376,6 +377,12 @@ def tracking_plant(N: control.StateSpace, C_perf: np.ndarray, E_ref: np.ndarray,
         Preview in samples.
     commute : bool
         Use the commuted (disturbance-feedforward) form.
+    W_u : control.StateSpace, optional
+        Commuted form only: the SISO filter on the control path (default ``W_f``).
+        With ``W_f = W_u b``, ``b`` biproper and minimum phase, the closed loop is
+        ``W_e (E_ref z^-tau W_f - C_perf N W_u Q')`` and ``Q = b^{-1} Q'`` is the
+        controller: exact, and it keeps a slow low-frequency boost ``b`` out of the
+        control path, where its poles near ``z = 1`` ruin the Riccati conditioning.
 
     Returns
     -------
@@ -385,7 +392,8 @@ def tracking_plant(N: control.StateSpace, C_perf: np.ndarray, E_ref: np.ndarray,
     n_w, n_u = E_ref.shape[1], N.ninputs
     Wf = W_f if W_f.ninputs == n_w else control.append(*([W_f] * n_w))
     if commute:
-        Wu = control.append(*([W_f] * n_u)) if n_u > 1 else W_f
+        wu = W_f if W_u is None else W_u
+        Wu = control.append(*([wu] * n_u)) if n_u > 1 else wu
         act = N * Wu
     else:
         act = N
