@@ -41,7 +41,7 @@ from ._common import similarity as _similarity
 from .lmi import check_solver, lmi_continuous
 from .norms import hinf_norm
 from .result import Certificate, HinfResult
-from .riccati import riccati_continuous
+from .riccati import rank_deficient, riccati_continuous, riccati_discrete
 
 __all__ = ["hinfsyn"]
 
@@ -261,6 +261,39 @@ def hinfsyn(
             raise InfeasibleError(f"{exc}. {hint}".strip()) from None
 
     resid = None
+    direct = None
+    if method == "riccati" and pt.discrete and pt.n and not any(rank_deficient(pt)):
+        # regular in discrete time: discrete two-Riccati formulas directly (no bilinear
+        # map, whose D12 = P12(z = -1) can be nearly singular although the discrete D12
+        # has full rank); every level verified by the closed-loop norm. Falls back to
+        # the bilinear path if it fails or does not certify.
+        try:
+            od = riccati_discrete(_balance(pt.replace(D22=np.zeros_like(pt.D22))),
+                                  gamma_tol=gamma_tol)
+            Kd = make_ss(*_restore_d22(od.ak, od.bk, od.ck, od.dk, pt.D22), P.dt)
+            cld, certd = _certify(P, Kd, nmeas, ncon, od.gamma, max(gamma_tol, 1e-6), None)
+            if certd.ok:
+                direct = (Kd, cld, certd, od)
+        except (InfeasibleError, SolverError, np.linalg.LinAlgError, ValueError):
+            direct = None
+    if direct is not None:
+        K, cl, cert, od = direct
+        if od.gamma_lower is not None and od.gamma_lower <= cert.norm * (1 + 1e-9):
+            glow = od.gamma_lower
+        else:
+            glow = None
+        return HinfResult(
+            K=K,
+            gamma=cert.norm,
+            gamma_lower=glow,
+            closed_loop=cl,
+            method=method,
+            solver=None,
+            status="converged",  # discrete two-Riccati path (regular in discrete time)
+            iterations=int(od.iterations),
+            wall_time=time.perf_counter() - t0,
+            certificate=cert,
+        )
     if method == "riccati":
         out = run_riccati(work, gamma_tol)
         ek = out.ek

@@ -32,7 +32,8 @@ import scipy.linalg as sla
 from ..errors import InfeasibleError
 from ._common import Partition, balance_states
 
-__all__ = ["riccati_continuous", "RiccatiOutcome", "rank_deficient"]
+__all__ = ["riccati_continuous", "riccati_discrete", "RiccatiOutcome", "DiscreteOutcome",
+           "rank_deficient"]
 
 _MAX_BRACKET = 60
 _MAX_BISECT = 80
@@ -427,3 +428,214 @@ def _finish(sol, nz: _Normalised, gamma: float, glow, iters: int, regularised: b
     ck = nz.tu @ ck
     dk = nz.tu @ dk @ nz.ty
     return RiccatiOutcome(ek, ak, bk, ck, dk, gamma, glow, iters, regularised, x, y)
+
+
+# ------------------------------------------------------------------ discrete time
+@dataclass(frozen=True)
+class DiscreteOutcome:
+    """Result of :func:`riccati_discrete`: a verified discrete controller (``u = K y``)."""
+
+    ak: np.ndarray
+    bk: np.ndarray
+    ck: np.ndarray
+    dk: np.ndarray
+    gamma: float  # recomputed closed-loop norm of this controller
+    gamma_lower: float | None  # largest level rejected (not a certified bound)
+    iterations: int
+
+
+def _fi_gains(a, b1, b2, c1, d11, d12, g: float):
+    """Discrete full-information test at level ``g`` (Green & Limebeer 1995, ch. 11).
+
+    Stabilising ``X >= 0`` of ``X = A'XA + C1'C1 - (A'XB + C1'D)(R + B'XB)^{-1}(..)'``,
+    ``B = [B1 B2]``, ``D = [D11 D12]``, ``R = D'D - diag(g^2 I, 0)``, with ``H_uu > 0`` and
+    ``H_ww - H_wu H_uu^{-1} H_uw < 0`` (``H = R + B'XB``). Returns ``(X, H, F)`` with the
+    joint worst-case/optimal gain ``[w; u] = F x`` or ``None``.
+    """
+    from ..feedforward import _dare  # robust ordered-QZ DARE (complex-Schur fallback)
+
+    m1, m2 = b1.shape[1], b2.shape[1]
+    bb = np.hstack([b1, b2])
+    db = np.hstack([d11, d12])
+    r = db.T @ db
+    r[:m1, :m1] -= g * g * np.eye(m1)
+    q = c1.T @ c1
+    s = c1.T @ db
+    try:
+        x = _dare(a, bb, q, r, s)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    if not np.all(np.isfinite(x)):
+        return None
+    ev = np.linalg.eigvalsh(x)
+    # X ~ 0 is legitimate (e.g. a trivial filter when y = w): judge definiteness against
+    # the cost scale too; the caller verifies every controller anyway
+    rho = float(np.max(np.abs(np.linalg.eigvals(a)))) if a.size else 0.0
+    xs = 1e-6 * float(np.linalg.norm(q, 2)) / max(1.0 - rho, 1e-12)
+    if ev.size and ev.min() < -1e-6 * max(float(np.abs(ev).max()), xs, 1e-300):
+        return None
+    h = r + bb.T @ x @ bb
+    h = 0.5 * (h + h.T)
+    huu, huw = h[m1:, m1:], h[m1:, :m1]
+    try:
+        if np.linalg.eigvalsh(huu).min() <= 0:
+            return None
+        if np.linalg.eigvalsh(h[:m1, :m1] - huw.T @ np.linalg.solve(huu, huw)).max() >= 0:
+            return None
+        f = -np.linalg.solve(h, bb.T @ x @ a + s.T)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(f)):
+        return None
+    return x, h, f
+
+
+def _sqrtm_pd(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lam, v = np.linalg.eigh(0.5 * (m + m.T))
+    lam = np.maximum(lam, 1e-300)
+    return (v * np.sqrt(lam)) @ v.T, (v / np.sqrt(lam)) @ v.T
+
+
+def _discrete_controller(pt: Partition, g: float):
+    """Central discrete output-feedback controller at level ``g`` (``D22 = 0``) or ``None``.
+
+    FI Riccati ``X`` first; completing the square turns ``||z||^2 - g^2 ||w||^2`` into
+    ``||r||^2 - ||s||^2`` of an output-estimation problem (``u`` enters ``r`` through the
+    invertible ``H_uu^{1/2}``, ``A + B F`` stable). That problem at level one is solved
+    as the transpose of a second FI problem (full control), and its observer-based
+    controller is the answer (Green & Limebeer 1995, Sec. 11.4-11.5; the second Riccati
+    replaces ``Y`` plus the coupling condition).
+    """
+    m1, m2, p1, p2 = pt.dims
+    a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2
+    d11, d12, d21 = pt.D11, pt.D12, pt.D21
+    fi = _fi_gains(a, b1, b2, c1, d11, d12, g)
+    if fi is None:
+        return None
+    _, h, f = fi
+    fw, fu = f[:m1], f[m1:]
+    huu, huw = h[m1:, m1:], h[m1:, :m1]
+    nab = h[:m1, :m1] - huw.T @ np.linalg.solve(huu, huw)
+    _, nh = _sqrtm_pd(-nab)  # (-nabla)^{-1/2}
+    hs, hsi = _sqrtm_pd(huu)
+    # output-estimation plant: s -> r, control u, measurement y
+    ao = a + b1 @ fw
+    bs = b1 @ nh
+    cr = -hs @ fu
+    drs = hsi @ huw @ nh
+    cy = c2 + d21 @ fw
+    dys = d21 @ nh
+    # full-control problem = transpose of a full-information problem at level one
+    fc = _fi_gains(ao.T, cr.T, cy.T, bs.T, drs.T, dys.T, 1.0)
+    if fc is None:
+        return None
+    # transposed FI: "w" has m2 entries (rows of Cr), "u" has p2 (rows of Cy); its
+    # optimal u_fi = Kx x + Kw w (Kx = F_u + H_uu^{-1} H_uw F_w, Kw = -H_uu^{-1} H_uw)
+    # transposes to the full-control gains L = Kx', M = Kw'
+    hfc, ffc = fc[1], fc[2]
+    huu2, huw2 = hfc[m2:, m2:], hfc[m2:, :m2]
+    kx = ffc[m2:] + np.linalg.solve(huu2, huw2) @ ffc[:m2]
+    kw = -np.linalg.solve(huu2, huw2)
+    lgain, mgain = kx.T, kw.T  # n x p2, m2 x p2
+    dk = hsi @ mgain
+    ck = -hsi @ (cr + mgain @ cy)
+    ak = ao + lgain @ cy + b2 @ ck
+    bk = -lgain + b2 @ dk
+    return ak, bk, ck, dk
+
+
+def riccati_discrete(pt: Partition, *, gamma_tol: float = 1e-4,
+                     max_steps: int = 60) -> DiscreteOutcome:
+    """Discrete two-Riccati gamma-iteration with verified levels (``D22 = 0``).
+
+    For discrete plants whose ``D12`` has full column rank and ``D21`` full row rank
+    (regular in discrete time), no bilinear map and no regularisation. A level counts as
+    feasible only when its central controller verifiably achieves it (closed loop stable,
+    recomputed ``hinf_norm`` <= level): near the optimum the algebraic tests accept levels
+    far below it (DESIGN trap 7). Geometric bisection, bounded steps; every verified
+    controller tightens the upper end to its achieved norm.
+
+    Raises
+    ------
+    InfeasibleError
+        If no level is verified within the bounded search.
+    """
+    from ._common import make_ss
+    from .norms import hinf_norm
+
+    m1, m2, p1, p2 = pt.dims
+    n = pt.n
+    # whiten u and y (D12 Tu orthonormal columns, Ty D21 orthonormal rows; the
+    # bilinear-mapped-back sizes of this problem were ~1e-9), then re-balance the states
+    _, s12, v12t = np.linalg.svd(pt.D12, full_matrices=False)
+    u21, s21, _ = np.linalg.svd(pt.D21, full_matrices=False)
+    if s12.size < m2 or s12[-1] <= 1e-14 * max(s12[0], 1e-300) or s21.size < p2 or \
+            s21[-1] <= 1e-14 * max(s21[0], 1e-300):
+        raise InfeasibleError("discrete D12/D21 rank deficient")
+    tu = v12t.T / s12
+    ty = (u21 / s21).T
+    pt = balance_states(pt.replace(B2=pt.B2 @ tu, D12=pt.D12 @ tu, C2=ty @ pt.C2,
+                                   D21=ty @ pt.D21))
+    cands: list[tuple[float, tuple]] = []
+    steps = 0
+
+    def achieved(k) -> float:
+        ak, bk, ck, dk = k
+        acl = np.block([[pt.A + pt.B2 @ dk @ pt.C2, pt.B2 @ ck], [bk @ pt.C2, ak]])
+        if n and np.max(np.abs(np.linalg.eigvals(acl))) >= 1.0:
+            return np.inf
+        bcl = np.vstack([pt.B1 + pt.B2 @ dk @ pt.D21, bk @ pt.D21])
+        ccl = np.hstack([pt.C1 + pt.D12 @ dk @ pt.C2, pt.D12 @ ck])
+        dcl = pt.D11 + pt.D12 @ dk @ pt.D21
+        return hinf_norm(make_ss(acl, bcl, ccl, dcl, pt.dt))
+
+    def feasible(g: float) -> bool:
+        nonlocal steps
+        steps += 1
+        try:
+            k = _discrete_controller(pt, g)
+        except (np.linalg.LinAlgError, ValueError):
+            k = None
+        if k is None or not all(np.all(np.isfinite(m)) for m in k):
+            return False
+        nrm = achieved(k)
+        if not np.isfinite(nrm):
+            return False
+        cands.append((nrm, k))
+        return nrm <= g * (1.0 + 1e-9)
+
+    scale = max(
+        1e-300,
+        float(np.linalg.norm(np.hstack([pt.C1, pt.D11, pt.D12]), 2)),
+        float(np.linalg.norm(np.vstack([pt.B1, pt.D11, pt.D21]), 2)),
+    )
+    hi = max(scale, 1e-300)
+    for _ in range(12):
+        if feasible(hi):
+            break
+        hi *= 4.0
+    if not cands:
+        raise InfeasibleError(
+            f"discrete Riccati iteration verified no gamma level up to {hi:.3g}")
+    hi = min(hi, min(c[0] for c in cands))
+    # downward bracket: levels quartered until one is rejected
+    lo = None
+    g = hi
+    for _ in range(30):
+        g /= 4.0
+        if feasible(g):
+            hi = min(g, min(c[0] for c in cands))
+        else:
+            lo = g
+            break
+    if lo is None:
+        lo = g
+    while hi / lo > 1.0 + gamma_tol and steps < max_steps:
+        g = np.sqrt(lo * hi)
+        if feasible(g):
+            hi = min(g, min(c[0] for c in cands))
+        else:
+            lo = g
+    nrm, best = min(cands, key=lambda t: t[0])
+    ak, bk, ck, dk = best
+    return DiscreteOutcome(ak, bk @ ty, tu @ ck, tu @ dk @ ty, float(nrm), float(lo), steps)
