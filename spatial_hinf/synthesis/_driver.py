@@ -185,7 +185,10 @@ def hinfsyn(
     method : {"lmi", "riccati"}
         ``"lmi"``: bounded-real-lemma elimination LMIs (Gahinet & Apkarian 1994) solved
         with cvxpy, gamma minimised directly. ``"riccati"``: Glover & Doyle (1988)
-        two-Riccati gamma-iteration (geometric bisection, bounded steps).
+        two-Riccati gamma-iteration (geometric bisection, bounded steps); discrete plants
+        whose discrete ``D12``/``D21`` have full rank are solved directly with the
+        discrete FI and full-control Riccati equations, every level verified by the
+        closed-loop norm (the bilinear path remains the fallback).
     solver : str
         cvxpy SDP solver for ``method="lmi"`` (``"CLARABEL"``, ``"SCS"``, ...). Ignored
         for ``"riccati"``.

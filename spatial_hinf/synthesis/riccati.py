@@ -454,7 +454,7 @@ def _fi_gains(a, b1, b2, c1, d11, d12, g: float):
     """
     from ..feedforward import _dare  # robust ordered-QZ DARE (complex-Schur fallback)
 
-    m1, m2 = b1.shape[1], b2.shape[1]
+    m1 = b1.shape[1]
     bb = np.hstack([b1, b2])
     db = np.hstack([d11, d12])
     r = db.T @ db
