@@ -80,7 +80,7 @@ for d in (glob, loc):
     if not hasattr(d, "certificate"):
         continue
     c = d.certificate
-    print(f"{d.kind:>6}: gamma {d.gamma:.4f}, DC error {d.dc_error:.1e}, "
+    print(f"{d.kind:>6}: gamma {d.gamma:.4g}, DC error {d.dc_error:.1e}, "
           f"certificate ok={c.ok} (spectral radius {c.spectral_bound:.6f}), "
           f"{d.K.nstates} controller states, {d.wall_time:.1f} s")
 
