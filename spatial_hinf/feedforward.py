@@ -492,7 +492,7 @@ class FeedforwardDesign:
 
 
 def load_design(path: str | os.PathLike, *, rtol: float = 1e-6) -> FeedforwardDesign:
-    """Load a design written by :meth:`FeedforwardDesign.save` and re-verify it.
+    """Load a design written by :meth:`FeedforwardDesign.save` and re-verify it (paper eq. 7).
 
     The closed loop ``F_l(P, Q)`` is rebuilt from the stored matrices, its
     stability checked and its H-infinity norm recomputed by

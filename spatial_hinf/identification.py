@@ -111,6 +111,8 @@ _RESIDUAL = ("pseudo-mode", "constant", "none")
 class ModeFit:
     """One row of the per-mode table of a :class:`ModalFit`.
 
+    Frequency and damping of one mode of paper eq. (2).
+
     Attributes
     ----------
     mode : int

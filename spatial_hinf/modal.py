@@ -276,7 +276,7 @@ class ModalModel:
 
 @dataclass(frozen=True)
 class FrequencyResponse:
-    """Measured MIMO frequency-response data.
+    """Measured MIMO frequency-response data (paper Sec. 3.2 and 5.1, Fig. 8).
 
     Parameters
     ----------

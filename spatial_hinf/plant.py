@@ -125,6 +125,11 @@ def lowpass2(fc: float = 1000.0, damping: float = np.sqrt(0.5)) -> control.State
     -------
     control.StateSpace
         Continuous-time SISO filter with DC gain 1.
+
+    Raises
+    ------
+    InputError
+        If ``fc`` or ``damping`` is not positive.
     """
     wc = 2 * np.pi * check_positive("fc", fc)
     d = check_positive("damping", damping)
@@ -192,7 +197,7 @@ def _discrete_weight(name: str, W: Any, Ts: float, siso: bool) -> control.StateS
 
 
 def delay(tau: int, n: int, Ts: float) -> control.StateSpace:
-    """Pure delay ``z^{-tau} I_n`` as a shift register (``tau * n`` states).
+    """Pure delay ``z^{-tau} I_n`` as a shift register: the preview of paper eq. (9).
 
     Parameters
     ----------
@@ -309,6 +314,8 @@ def _rigid_feedback(model: ModalModel, G: control.StateSpace,
 def coprime_factors(G: control.StateSpace, F: np.ndarray) -> tuple[control.StateSpace, ...]:
     """Right coprime factors ``G = N M^{-1}`` from a stabilising state feedback ``F``.
 
+    Zhou, Doyle & Glover (1996), Sec. 5.4; DESIGN.md section 7, trap 1.
+
     ``M = (A + B F, B, F, I)`` and ``N = (A + B F, B, C, D + ...)`` (DESIGN.md
     section 7, trap 1). By the Bezout identity ``{K stable : G K stable} =
     {M Q : Q stable}``, so designing ``Q`` against ``N`` is exact.
@@ -387,6 +394,11 @@ def tracking_plant(N: control.StateSpace, C_perf: np.ndarray, E_ref: np.ndarray,
     Returns
     -------
     GeneralizedPlant
+
+    Raises
+    ------
+    InputError
+        If ``tau`` is below the relative degree of the control path.
     """
     Ts = float(N.dt)
     n_w, n_u = E_ref.shape[1], N.ninputs
@@ -439,6 +451,8 @@ def tracking_plant(N: control.StateSpace, C_perf: np.ndarray, E_ref: np.ndarray,
 def relative_degree(sys: control.StateSpace, rtol: float = 1e-9) -> int:
     """Relative degree of a discrete system: first non-negligible Markov parameter.
 
+    Paper Sec. 5.2: the preview must be at least this (``tau >= 2`` there).
+
     Parameters
     ----------
     sys : control.StateSpace
@@ -449,6 +463,11 @@ def relative_degree(sys: control.StateSpace, rtol: float = 1e-9) -> int:
     Returns
     -------
     int
+
+    Raises
+    ------
+    InputError
+        If no Markov parameter has full rank.
     """
     A, B, C, D = ss_data(sys)
     marks = [D]

@@ -19,7 +19,7 @@ COLORS = {"global": "#1f77b4", "local": "#d62728", "measured": "0.55", "model": 
 
 
 def require_matplotlib() -> Any:
-    """Import ``matplotlib.pyplot`` with the non-interactive Agg backend.
+    """Import ``matplotlib.pyplot`` with the non-interactive Agg backend (for Figs. 8-12).
 
     Returns
     -------
@@ -43,7 +43,7 @@ def require_matplotlib() -> Any:
 
 def plot_frf(frf: FrequencyResponse, channels: Sequence[tuple[int, int]] = ((0, 0),),
              *, title: str | None = None) -> Any:
-    """Bode magnitude/phase plot of selected channels of measured FRF data.
+    """Bode magnitude/phase plot of selected channels of measured FRF data (paper Fig. 8).
 
     Parameters
     ----------

@@ -113,6 +113,8 @@ def beam_roots(n: int) -> tuple[float, ...]:
 def beam_function(m: int, xi: np.ndarray) -> np.ndarray:
     """Free-free Euler-Bernoulli beam function ``X_m`` on ``[0, 1]`` (paper Sec. 3.2).
 
+    Free-free Euler-Bernoulli beam functions (Blevins 1979), the basis of paper Sec. 5.1.
+
     The basis of the "2-D Euler-Bernoulli" regression of paper Sec. 5.1 is made
     of products ``X_m(x) Y_n(y)``; the functions follow Blevins (1979), Table 8-1.
 
@@ -188,6 +190,8 @@ def _tps_kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class ShapeFit:
     """Report row of :func:`complete_shapes` for one mode (step I2, paper Sec. 3.2).
+
+    Completion of one column of ``L_hat`` (paper eq. 4, step I2 of Sec. 3.2).
 
     The GCV score and effective degrees of freedom follow Wahba & Wendelberger
     (1980); the leave-one-out errors use the hat-matrix identity

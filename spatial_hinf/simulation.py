@@ -45,7 +45,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Reference:
-    """A sampled reference trajectory ``r_z(k Ts)`` with its derivatives.
+    """A sampled reference trajectory ``r_z(k Ts)`` with its derivatives (paper Fig. 10).
 
     Attributes
     ----------
@@ -168,7 +168,7 @@ def point_of_interest(t: np.ndarray, center: tuple[float, float], radius: float,
 def feedback_controller(model: ModalModel, sensor_xy: np.ndarray, Ts: float, *,
                         bandwidth_hz: float = 100.0, lowpass_hz: float = 500.0,
                         notch_modes: int = 2) -> control.StateSpace:
-    """Rigid-body decoupled PD feedback with low-pass, discretised (Tustin).
+    """Rigid-body decoupled PD feedback with low-pass, discretised (Tustin); paper Sec. 5.2.
 
     The 4 local sensors are mapped to heave/pitch/roll by the pseudo-inverse of
     their rigid-body shapes (exactly ``1, x - x_c, y - y_c``); each DOF gets a

@@ -144,7 +144,10 @@ def test_api_reference_lists_every_public_name():
 # ---------------------------------------------------------------- (b) docstrings
 
 EXTRA_MODULES = ("spatial_hinf.synthesis", "spatial_hinf.plate", "spatial_hinf.wafer_stage",
-                 "spatial_hinf.sweep", "spatial_hinf.simulation")
+                 "spatial_hinf.sweep", "spatial_hinf.simulation", "spatial_hinf.plant",
+                 "spatial_hinf.feedforward", "spatial_hinf.identification",
+                 "spatial_hinf.shapes", "spatial_hinf.spatial", "spatial_hinf.modal",
+                 "spatial_hinf.plotting", "spatial_hinf.errors")
 
 #: A citation of the paper or of a reference.
 CITATION = re.compile(
@@ -155,30 +158,7 @@ CITATION = re.compile(
 
 #: Known violations in code owned by others (issue 8 reports them; remove an entry
 #: once its docstring is fixed -- the test warns about entries that are fixed).
-KNOWN_VIOLATIONS: dict[str, str] = {
-    # keyed by module.qualname where the object is defined
-    "spatial_hinf.modal.FrequencyResponse": "cites nothing (e.g. paper Sec. 3.2 / 5.1, Fig. 8)",
-    "spatial_hinf.synthesis.assumptions.AssumptionCheck": "no Parameters/Attributes; cites nothing",
-    "spatial_hinf.synthesis.assumptions.AssumptionReport": "checks/discrete undocumented; "
-                                                           "cites nothing",
-    "spatial_hinf.synthesis.assumptions.check_assumptions": "cites nothing",
-    "spatial_hinf.synthesis.result.HinfResult": "cites nothing (paper eq. 7 / Sec. 4.2)",
-    "spatial_hinf.synthesis._common.lft": "cites nothing",
-    # not yet in any checked namespace; listed so that exporting them keeps CI green
-    "spatial_hinf.identification.ModeFit": "cites nothing",
-    "spatial_hinf.shapes.ShapeFit": "cites nothing",
-    "spatial_hinf.shapes.beam_function": "cites nothing",
-    "spatial_hinf.plant.coprime_factors": "cites nothing",
-    "spatial_hinf.plant.delay": "cites nothing",
-    "spatial_hinf.plant.lowpass2": "validates (raises InputError), no Raises section",
-    "spatial_hinf.plant.relative_degree": "raises, no Raises section; cites nothing",
-    "spatial_hinf.plant.tracking_plant": "raises, no Raises section",
-    "spatial_hinf.feedforward.load_design": "cites nothing",
-    "spatial_hinf.plotting.plot_frf": "cites nothing",
-    "spatial_hinf.plotting.require_matplotlib": "cites nothing",
-    "spatial_hinf.simulation.Reference": "cites nothing",
-    "spatial_hinf.simulation.feedback_controller": "cites nothing",
-}
+KNOWN_VIOLATIONS: dict[str, str] = {}
 
 
 def _public_objects() -> dict[str, object]:

@@ -192,6 +192,8 @@ def _dt_compatible(dt_p: Any, dt_k: Any) -> bool:
 def lft(P: control.StateSpace, K: Any, nmeas: int, ncon: int) -> control.StateSpace:
     """Lower linear fractional transformation ``F_l(P, K)`` (``u = K y``, positive feedback).
 
+    The closed loop of paper Fig. 7 (Zhou, Doyle & Glover 1996, Sec. 10.1).
+
     Parameters
     ----------
     P : control.StateSpace

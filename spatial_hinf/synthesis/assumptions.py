@@ -31,7 +31,19 @@ _RTOL = 1e-8
 
 @dataclass(frozen=True)
 class AssumptionCheck:
-    """One named assumption: whether it holds, evidence, and which methods need it."""
+    """One named assumption of H-inf synthesis (Glover & Doyle 1988; Zhou et al. 1996).
+
+    Attributes
+    ----------
+    name : str
+        E.g. ``"stabilisable (A, B2)"``.
+    passed : bool
+        Whether it holds.
+    detail : str
+        The evidence (PBH test eigenvalues and residuals, ranks).
+    needed_by : tuple of str
+        Methods that need it (``"riccati"``, ``"lmi"``).
+    """
 
     name: str
     passed: bool
@@ -41,7 +53,15 @@ class AssumptionCheck:
 
 @dataclass(frozen=True)
 class AssumptionReport:
-    """All assumption checks of a generalized plant (see module docstring)."""
+    """All assumption checks of a generalized plant (Glover & Doyle 1988, paper eq. 9).
+
+    Attributes
+    ----------
+    checks : tuple of AssumptionCheck
+        The individual checks, by name.
+    discrete : bool
+        Whether the plant is discrete time (unit circle instead of imaginary axis).
+    """
 
     checks: tuple[AssumptionCheck, ...]
     discrete: bool
@@ -141,6 +161,8 @@ def _continuous_blocks(pt: Partition) -> Partition:
 
 def check_assumptions(P: control.StateSpace, nmeas: int, ncon: int) -> AssumptionReport:
     """Check the standard H-infinity assumptions of a generalized plant.
+
+    The standard conditions of Glover & Doyle (1988) for the plant of paper eq. (9).
 
     Parameters
     ----------

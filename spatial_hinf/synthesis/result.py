@@ -45,7 +45,7 @@ class Certificate:
 
 @dataclass(frozen=True)
 class HinfResult:
-    """A certified H-infinity controller.
+    """A certified H-infinity controller (the solution of paper eq. 7 for a plant as eq. 9).
 
     Attributes
     ----------
