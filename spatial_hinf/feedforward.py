@@ -41,6 +41,7 @@ from .plant import (
     design_model,
     lowpass2,
     reference_weight,
+    tf_ss,
     tracking_plant,
 )
 from .synthesis import hinf_norm, hinfsyn
@@ -99,7 +100,7 @@ def _weights(W_r0: Any, paper_weights: bool, Ts: float) -> tuple[Any, Any, Any]:
     if paper_weights:
         return lp, None, None
     fb, fl, order = DEFAULT_BOOST
-    boost = control.ss(control.tf([1.0, 2 * np.pi * fb], [1.0, 2 * np.pi * fl]))
+    boost = tf_ss([1.0, 2 * np.pi * fb], [1.0, 2 * np.pi * fl])
     # Tustin keeps the boost biproper and minimum phase, so b^-1 is stable
     bd = make_ss(*bilinear_c2d(*ss_data(boost), scale=2.0 / Ts), Ts)
     b = bd

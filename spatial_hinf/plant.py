@@ -38,6 +38,7 @@ __all__ = [
     "preview_plant",
     "relative_degree",
     "tracking_plant",
+    "tf_ss",
 ]
 
 
@@ -111,6 +112,31 @@ class GeneralizedPlant:
 
 
 # ---------------------------------------------------------------------- weights
+def tf_ss(num: Any, den: Any) -> control.StateSpace:
+    """SISO transfer function to state space by :func:`scipy.signal.tf2ss`.
+
+    One fixed realisation (controller canonical form) whatever python-control's
+    own conversion does -- it switches to slycot's TD04AD when slycot is
+    installed, and the H-infinity computations on the 10 kHz preview plant are
+    sensitive enough to the realisation to give different answers (measured:
+    a certificate failure without slycot that passed with it). Weights of paper
+    eq. (8).
+
+    Parameters
+    ----------
+    num, den : array_like
+        Polynomial coefficients, highest power first.
+
+    Returns
+    -------
+    control.StateSpace
+    """
+    import scipy.signal
+
+    a, b, c, d = scipy.signal.tf2ss(np.atleast_1d(num), np.atleast_1d(den))
+    return control.ss(a, b, c, d)
+
+
 def lowpass2(fc: float = 1000.0, damping: float = np.sqrt(0.5)) -> control.StateSpace:
     """Second-order low-pass ``w_c^2 / (s^2 + 2 d w_c s + w_c^2)`` (the paper's ``f_1``).
 
@@ -133,7 +159,7 @@ def lowpass2(fc: float = 1000.0, damping: float = np.sqrt(0.5)) -> control.State
     """
     wc = 2 * np.pi * check_positive("fc", fc)
     d = check_positive("damping", damping)
-    return control.ss(control.tf([wc ** 2], [1.0, 2 * d * wc, wc ** 2]))
+    return tf_ss([wc ** 2], [1.0, 2 * d * wc, wc ** 2])
 
 
 def reference_weight(fc: float = 1000.0, f_boost: float = 300.0, f_low: float = 0.3,
@@ -167,11 +193,12 @@ def reference_weight(fc: float = 1000.0, f_boost: float = 300.0, f_low: float = 
     fb, fl = check_positive("f_boost", f_boost), check_positive("f_low", f_low)
     if fl >= fb:
         raise fail("f_low", f"a frequency below f_boost = {fb} Hz", fl)
-    boost = control.tf([1.0, 2 * np.pi * fb], [1.0, 2 * np.pi * fl])
-    w = control.tf(lowpass2(fc))
+    wc = 2 * np.pi * check_positive("fc", fc)
+    num, den = np.array([wc ** 2]), np.array([1.0, np.sqrt(2.0) * wc, wc ** 2])
     for _ in range(int(order)):
-        w = w * boost
-    return control.ss(w)
+        num = np.polymul(num, [1.0, 2 * np.pi * fb])
+        den = np.polymul(den, [1.0, 2 * np.pi * fl])
+    return tf_ss(num, den)
 
 
 def _discrete_weight(name: str, W: Any, Ts: float, siso: bool) -> control.StateSpace:

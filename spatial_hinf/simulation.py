@@ -27,6 +27,7 @@ import scipy.linalg as sla
 from ._validate import as_array, check_positive, fail
 from .feedforward import FeedforwardDesign, _dlsim
 from .modal import ModalModel
+from .plant import tf_ss
 from .synthesis._common import bilinear_c2d, make_ss, ss_data
 from .wafer_stage import WaferStage
 
@@ -208,10 +209,10 @@ def feedback_controller(model: ModalModel, sensor_xy: np.ndarray, Ts: float, *,
     k = wc ** 2 / 3.0  # |k (1 + jwc/wz)/(1 + jwc/wp)| / wc^2 = 1 at crossover
     wl = 2 * np.pi * lowpass_hz
     # product of small state-space factors (a high-order tf is ill-conditioned)
-    c = control.ss(control.tf([k / wz, k], [1 / wp, 1.0]))
-    c = c * control.ss(control.tf([wl ** 2], [1.0, 1.4 * wl, wl ** 2]))
+    c = tf_ss([k / wz, k], [1 / wp, 1.0])
+    c = c * tf_ss([wl ** 2], [1.0, 1.4 * wl, wl ** 2])
     for wn in model.omega[nr:nr + notch_modes]:
-        c = c * control.ss(control.tf([1.0, 0.04 * wn, wn ** 2], [1.0, 1.0 * wn, wn ** 2]))
+        c = c * tf_ss([1.0, 0.04 * wn, wn ** 2], [1.0, 1.0 * wn, wn ** 2])
     cd = make_ss(*bilinear_c2d(*ss_data(c), scale=2.0 / Ts), Ts)
     blk = control.append(*([cd] * nr))
     a, b, cc, d = ss_data(blk)

@@ -206,6 +206,13 @@ def test_paper_weights_show_large_dc_error(ws, model, truth_shapes):
     assert d.dc_error > 1e-2
 
 
+def _fr(sys, z):
+    """Frequency response by a direct solve (python-control's evaluator was off by
+    up to 100 % on these controllers, whose gains span 1e6)."""
+    a, b, c, d = (np.asarray(m) for m in (sys.A, sys.B, sys.C, sys.D))
+    return c @ np.linalg.solve(z * np.eye(a.shape[0]) - a, b) + d
+
+
 def test_local_design_exact_at_points_global_better_on_wafer(ws, model, truth_shapes,
                                                             global_design):
     """Issue 6, criterion 4: each design wins its own objective (frequency-domain check)."""
@@ -215,18 +222,31 @@ def test_local_design_exact_at_points_global_better_on_wafer(ws, model, truth_sh
     assert loc.certificate.ok
     Lt = spatial_factor(spatial_gram(truth_shapes, ws.wafer, quadrature="trapezoid"))
     Lbar = model.L_hat[:4]
+    from spatial_hinf.plant import _rigid_feedback
+
     G = design_model(model, Ts)
+    N, _ = coprime_factors(G, _rigid_feedback(model, G))
     E0 = np.zeros((9, 1))
     E0[0] = 1.0
+    from spatial_hinf import default_reference_weight
+    from spatial_hinf.feedforward import _paper_We
+
     f = np.linspace(1.0, 2000.0, 200)
+    wr = np.abs(default_reference_weight()(2j * np.pi * f))  # the objectives' reference weight
+    We = _paper_We(9)
     worse_local, worse_wafer = [], []
     for d in (global_design, loc):
         el, ew = [], []
-        for fk in f:
+        for fk, wk in zip(f, wr, strict=True):
             z = np.exp(2j * np.pi * fk * Ts)
-            e = z ** -d.tau * E0 - G(z) @ d.K(z)  # modal error per unit (previewed) r
-            el.append(np.linalg.norm(Lbar @ e))
-            ew.append(np.linalg.norm(Lt @ e))
+            # evaluate the cascade factor by factor (K's product realisation carries
+            # Q' ~ 1e6 times b^-1 ~ 1e-6 and cannot be evaluated accurately, trap 6)
+            k = _fr(d.Q, z)
+            if d.prefilter is not None:
+                k = k @ _fr(d.prefilter, z)
+            e = z ** -d.tau * E0 - _fr(N, z) @ k @ d.input_map  # G K = N Q, per unit r
+            el.append(wk * np.linalg.norm(Lbar @ e))  # local objective (W_e = I_4)
+            ew.append(wk * np.linalg.norm(We @ Lt @ e))  # global objective
         worse_local.append(max(el))
         worse_wafer.append(max(ew))
     assert worse_local[1] < worse_local[0]  # local design: smaller error at the 4 points
