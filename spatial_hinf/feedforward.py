@@ -45,7 +45,7 @@ from .plant import (
     tracking_plant,
 )
 from .synthesis import hinf_norm, hinfsyn
-from .synthesis._common import bilinear_c2d, make_ss, ss_data
+from .synthesis._common import bilinear_c2d, make_ss, spectral_bound, ss_data
 from .synthesis.result import Certificate
 
 __all__ = [
@@ -130,7 +130,7 @@ def _dc_gain(sys: control.StateSpace) -> np.ndarray:
 
 
 def _spectral_radius(a: np.ndarray) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(a)))) if a.size else 0.0
+    return spectral_bound(np.asarray(a, dtype=float), True)
 
 
 # ------------------------------------------------------------------ fast path

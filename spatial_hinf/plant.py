@@ -26,7 +26,7 @@ import scipy.linalg
 from ._validate import as_array, check_positive, fail
 from .modal import ModalModel
 from .synthesis._common import lft as _lft
-from .synthesis._common import make_ss, ss_data
+from .synthesis._common import make_ss, spectral_bound, ss_data
 
 __all__ = [
     "GeneralizedPlant",
@@ -215,7 +215,7 @@ def _discrete_weight(name: str, W: Any, Ts: float, siso: bool) -> control.StateS
     if W.isdtime(strict=True):
         if not np.isclose(float(W.dt), Ts, rtol=1e-12):
             raise fail(f"{name}.dt", f"the design sample time {Ts}", W.dt)
-        if a.size and np.max(np.abs(np.linalg.eigvals(a))) >= 1:
+        if spectral_bound(a, True) >= 1:
             raise fail(name, "a stable filter", "a pole on or outside the unit circle")
         return W
     if a.size and np.max(np.linalg.eigvals(a).real) >= 0:
@@ -366,7 +366,7 @@ def coprime_factors(G: control.StateSpace, F: np.ndarray) -> tuple[control.State
     A, B, C, D = ss_data(G)
     F = as_array("F", F, shape=(B.shape[1], A.shape[0]))
     AF = A + B @ F
-    rho = np.max(np.abs(np.linalg.eigvals(AF))) if AF.size else 0.0
+    rho = spectral_bound(AF, True)
     if rho >= 1.0:
         raise fail("F", "a stabilising state feedback (spectral radius of A + B F < 1)",
                    f"spectral radius {rho:.6f}")

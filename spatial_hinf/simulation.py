@@ -28,7 +28,7 @@ from ._validate import as_array, check_positive, fail
 from .feedforward import FeedforwardDesign, _dlsim
 from .modal import ModalModel
 from .plant import tf_ss
-from .synthesis._common import bilinear_c2d, make_ss, ss_data
+from .synthesis._common import bilinear_c2d, make_ss, spectral_bound, ss_data
 from .wafer_stage import WaferStage
 
 __all__ = [
@@ -322,9 +322,10 @@ def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
         B = np.block([[Bt, Bt @ dk], [np.zeros((nk, Bt.shape[1])), bk]])
         C = np.block([[np.eye(nx), np.zeros((nx, nk))], [-dk @ Cy, ck]])
         D = np.block([[np.zeros((nx, Bt.shape[1] + 4))], [np.zeros_like(dk), dk]])
-        if np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
+        srad = spectral_bound(A, True)
+        if srad >= 1.0:
             raise fail("feedback", "a feedback that stabilises the truth",
-                       f"closed-loop spectral radius {np.max(np.abs(np.linalg.eigvals(A))):.6f}")
+                       f"closed-loop spectral radius {srad:.6f}")
         out = _dlsim(make_ss(A, B, C, D, Ts), np.hstack([u_ff, y_pred]))
         x, u_fb = out[:, :nx], out[:, nx:]
         u = u_ff + u_fb

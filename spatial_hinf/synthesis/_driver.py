@@ -281,22 +281,9 @@ def hinfsyn(
             direct = None
     if direct is not None:
         K, cl, cert, od = direct
-        if od.gamma_lower is not None and od.gamma_lower <= cert.norm * (1 + 1e-9):
-            glow = od.gamma_lower
-        else:
-            glow = None
-        return HinfResult(
-            K=K,
-            gamma=cert.norm,
-            gamma_lower=glow,
-            closed_loop=cl,
-            method=method,
-            solver=None,
-            status="converged",  # discrete two-Riccati path (regular in discrete time)
-            iterations=int(od.iterations),
-            wall_time=time.perf_counter() - t0,
-            certificate=cert,
-        )
+        # discrete two-Riccati path (regular in discrete time)
+        return _result(K, cl, cert, od.gamma_lower, method, None, "converged",
+                       od.iterations, t0)
     if method == "riccati":
         out = run_riccati(work, gamma_tol)
         ek = out.ek
@@ -402,17 +389,13 @@ def hinfsyn(
             f" recomputed norm {cert.norm:.8g} vs claimed {claimed:.8g} (tol {gamma_tol:g}); "
             "try the other method, a different solver or a larger gamma_tol"
         )
+    return _result(K, cl, cert, glow, method, solver_name, status, iters, t0)
+
+
+def _result(K, cl, cert, glow, method, solver, status, iters, t0) -> HinfResult:
+    """Assemble the certified result; a lower bound above the certified norm is dropped."""
     if glow is not None and not glow <= cert.norm * (1 + 1e-9):
         glow = None  # a numerically false rejection (e.g. gamma_opt = 0): no valid bound
-    return HinfResult(
-        K=K,
-        gamma=cert.norm,
-        gamma_lower=glow,
-        closed_loop=cl,
-        method=method,
-        solver=solver_name,
-        status=status,
-        iterations=int(iters),
-        wall_time=time.perf_counter() - t0,
-        certificate=cert,
-    )
+    return HinfResult(K=K, gamma=cert.norm, gamma_lower=glow, closed_loop=cl, method=method,
+                      solver=solver, status=status, iterations=int(iters),
+                      wall_time=time.perf_counter() - t0, certificate=cert)
