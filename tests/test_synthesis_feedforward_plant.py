@@ -5,7 +5,10 @@ regular in discrete time (relative-degree advance: discrete D12 full column rank
 its bilinear-mapped continuous D12 = P12(z = -1) is ~1e-9: the bilinear Riccati path
 certified ~98 against an optimum of 2.924. The discrete two-Riccati path must agree with
 the independent full-information solver (DESIGN section 7: for y = w and P22 = 0 the
-output-feedback optimum equals the full-information one).
+output-feedback optimum equals the full-information one). With y = w the full-control
+Riccati solution is exactly zero (disturbance feedforward); solved numerically, its
+rounding noise failed the definiteness test at every level on the paper-weight plant,
+so the discrete path now uses the closed-form DF gains.
 """
 
 from __future__ import annotations
@@ -16,7 +19,6 @@ import numpy as np
 import pytest
 
 import spatial_hinf.feedforward as ff
-from spatial_hinf.errors import CertificateError
 from spatial_hinf.plant import _rigid_feedback, coprime_factors, design_model, tracking_plant
 from spatial_hinf.spatial import spatial_factor, spatial_gram
 from spatial_hinf.synthesis import hinfsyn
@@ -37,15 +39,7 @@ def _plant(paper: bool = False):
     return tracking_plant(N, Lt, Lt[:, :1], W_f=Wf, W_e=ff._paper_We(9), tau=5, W_u=Wu)
 
 
-@pytest.mark.parametrize("paper", [
-    False,
-    pytest.param(True, marks=pytest.mark.xfail(
-        strict=True, raises=CertificateError,
-        reason="known (issue 5/6 notes): with the weights realised by scipy's tf2ss (the "
-               "library's fixed realisation) the discrete two-Riccati path verifies no level "
-               "on the paper-weight plant and the bilinear fallback fails its certificate "
-               "(claims 1.767, achieves 2.682; optimum 2.5433 by the fast path)")),
-], ids=["default", "paper"])
+@pytest.mark.parametrize("paper", [False, True], ids=["default", "paper"])
 def test_riccati_matches_full_information(paper: bool) -> None:
     P = _plant(paper)
     nw, nu = P.n_w, P.ncon
@@ -61,4 +55,50 @@ def test_riccati_matches_full_information(paper: bool) -> None:
     assert r.K.dt == Ts
     if r.gamma_lower is not None:
         assert r.gamma_lower <= r.gamma * (1 + 1e-9)
-    assert elapsed < 10.0  # measured ~1 s (one BLAS thread)
+    assert elapsed < 10.0  # measured ~0.5 s for either weight (one BLAS thread)
+
+
+def _df_partition(seed: int, stable_af: bool):
+    """Random discrete DF plant (``D21`` square): ``A - B1 D21^{-1} C2`` stable or not."""
+    from spatial_hinf.synthesis._common import Partition
+
+    rng = np.random.default_rng(seed)
+    n, m1, m2, p1 = 6, 2, 2, 4
+    for _ in range(1000):
+        a = rng.standard_normal((n, n))
+        a *= 0.9 / np.max(np.abs(np.linalg.eigvals(a)))
+        b1, b2 = rng.standard_normal((n, m1)), rng.standard_normal((n, m2))
+        c1, c2 = rng.standard_normal((p1, n)), rng.standard_normal((m1, n))
+        d11, d12 = rng.standard_normal((p1, m1)), rng.standard_normal((p1, m2))
+        d21 = rng.standard_normal((m1, m1))
+        rho = np.max(np.abs(np.linalg.eigvals(a - b1 @ np.linalg.solve(d21, c2))))
+        if (rho < 0.95) == stable_af and abs(rho - 1.0) > 0.05:
+            return Partition(a, b1, b2, c1, c2, d11, d12, d21, np.zeros((m1, m2)), 1.0)
+    raise AssertionError("no plant drawn")
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_df_gains_match_full_control_riccati(seed: int, monkeypatch) -> None:
+    """Closed-form DF gains (Y = 0) equal the numerically solved full-control DARE's."""
+    import spatial_hinf.synthesis.riccati as ric
+
+    pt = _df_partition(seed, stable_af=True)
+    g0 = ric.riccati_discrete(pt).gamma
+    for g in (1.05 * g0, 2.0 * g0):
+        k_df = ric._discrete_controller(pt, g)
+        with monkeypatch.context() as m:
+            m.setattr(ric, "_df_gains", lambda *a, **k: None)
+            k_are = ric._discrete_controller(pt, g)
+        assert k_df is not None and k_are is not None
+        for x, y in zip(k_df, k_are, strict=True):
+            assert np.allclose(x, y, rtol=1e-9, atol=1e-9 * max(1.0, np.max(np.abs(y))))
+
+
+def test_df_gains_not_applied_outside_df_case() -> None:
+    """``A - B1 D21^{-1} C2`` unstable: Y = 0 is not stabilising, the generic DARE is used."""
+    import spatial_hinf.synthesis.riccati as ric
+
+    pt = _df_partition(0, stable_af=False)
+    nab = np.eye(pt.D21.shape[1])
+    assert ric._df_gains(pt.A, pt.B1, pt.C2, pt.D21, pt.B1, np.zeros((2, 2)), pt.D21) is None
+    assert ric._df_gains(pt.A, pt.B1, pt.C2[:1], pt.D21[:1], pt.B1, nab[:, :1], nab[:1]) is None

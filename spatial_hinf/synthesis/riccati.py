@@ -496,6 +496,49 @@ def _sqrtm_pd(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (v * np.sqrt(lam)) @ v.T, (v / np.sqrt(lam)) @ v.T
 
 
+def _df_gains(a, b1, c2, d21, bs, drs, dys, max_cond: float = 1e8):
+    """Exact full-control gains ``(L, M)`` in the disturbance-feedforward case, or ``None``.
+
+    Applies when ``D21`` is square and invertible and ``A - B1 D21^{-1} C2`` is stable
+    (Schur). The full-control problem of :func:`_discrete_controller` is the transpose of
+    an FI problem with ``D12~ = Dys'`` square and invertible, for which
+    ``D~ R^{-1} D~' = I`` (``D~ = [Drs' Dys']``, ``R = D~'D~ - diag(I, 0)``): ``X = 0``
+    solves its DARE exactly, with ``H = R`` (``H_uu = Dys Dys' > 0``, Schur complement
+    ``-I < 0``) and closed loop ``(A - B1 D21^{-1} C2)'``, so it is the stabilising
+    solution exactly when that matrix is stable. The gains are then
+    ``L = -Bs Dys^{-1}``, ``M = -Drs Dys^{-1}``: the controller runs a copy of the plant
+    driven by ``w = D21^{-1} (y - C2 x^)`` (Zhou, Doyle & Glover 1996, Ch. 16,
+    disturbance feedforward; Green & Limebeer 1995, Sec. 11.4).
+
+    Parameters
+    ----------
+    a, b1, c2, d21 : numpy.ndarray
+        Plant blocks (``D22 = 0``).
+    bs, drs, dys : numpy.ndarray
+        Blocks of the output-estimation problem (``B1 nabla^{-1/2}``,
+        ``H_uu^{-1/2} H_uw nabla^{-1/2}``, ``D21 nabla^{-1/2}``).
+    max_cond : float
+        Largest condition number of ``D21`` treated as invertible.
+
+    Returns
+    -------
+    tuple of numpy.ndarray or None
+        ``(L, M)`` (``n x p2``, ``m2 x p2``), or ``None`` outside the DF case.
+    """
+    p2, m1 = d21.shape
+    if p2 != m1 or p2 == 0 or np.linalg.cond(d21) > max_cond:
+        return None
+    af = a - b1 @ np.linalg.solve(d21, c2)
+    if af.size and np.max(np.abs(np.linalg.eigvals(af))) >= 1.0:
+        return None
+    # L = -Bs Dys^{-1}, M = -Drs Dys^{-1} via the transposed solves
+    lgain = -np.linalg.solve(dys.T, bs.T).T
+    mgain = -np.linalg.solve(dys.T, drs.T).T
+    if not (np.all(np.isfinite(lgain)) and np.all(np.isfinite(mgain))):
+        return None
+    return lgain, mgain
+
+
 def _discrete_controller(pt: Partition, g: float):
     """Central discrete output-feedback controller at level ``g`` (``D22 = 0``) or ``None``.
 
@@ -505,6 +548,13 @@ def _discrete_controller(pt: Partition, g: float):
     as the transpose of a second FI problem (full control), and its observer-based
     controller is the answer (Green & Limebeer 1995, Sec. 11.4-11.5; the second Riccati
     replaces ``Y`` plus the coupling condition).
+
+    Disturbance feedforward (``D21`` square and invertible, ``A - B1 D21^{-1} C2``
+    stable; e.g. ``y = w``): the full-control Riccati solution is exactly zero and its
+    gains are closed-form (:func:`_df_gains`). Solving that DARE numerically returns
+    rounding noise of both signs around zero, which the definiteness test cannot tell
+    from an indefinite solution (measured on the paper-weight feedforward plant: every
+    level rejected).
     """
     m1, m2, p1, p2 = pt.dims
     a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2
@@ -525,18 +575,22 @@ def _discrete_controller(pt: Partition, g: float):
     drs = hsi @ huw @ nh
     cy = c2 + d21 @ fw
     dys = d21 @ nh
-    # full-control problem = transpose of a full-information problem at level one
-    fc = _fi_gains(ao.T, cr.T, cy.T, bs.T, drs.T, dys.T, 1.0)
-    if fc is None:
-        return None
-    # transposed FI: "w" has m2 entries (rows of Cr), "u" has p2 (rows of Cy); its
-    # optimal u_fi = Kx x + Kw w (Kx = F_u + H_uu^{-1} H_uw F_w, Kw = -H_uu^{-1} H_uw)
-    # transposes to the full-control gains L = Kx', M = Kw'
-    hfc, ffc = fc[1], fc[2]
-    huu2, huw2 = hfc[m2:, m2:], hfc[m2:, :m2]
-    kx = ffc[m2:] + np.linalg.solve(huu2, huw2) @ ffc[:m2]
-    kw = -np.linalg.solve(huu2, huw2)
-    lgain, mgain = kx.T, kw.T  # n x p2, m2 x p2
+    df = _df_gains(a, b1, c2, d21, bs, drs, dys)
+    if df is not None:
+        lgain, mgain = df
+    else:
+        # full-control problem = transpose of a full-information problem at level one
+        fc = _fi_gains(ao.T, cr.T, cy.T, bs.T, drs.T, dys.T, 1.0)
+        if fc is None:
+            return None
+        # transposed FI: "w" has m2 entries (rows of Cr), "u" has p2 (rows of Cy); its
+        # optimal u_fi = Kx x + Kw w (Kx = F_u + H_uu^{-1} H_uw F_w, Kw = -H_uu^{-1} H_uw)
+        # transposes to the full-control gains L = Kx', M = Kw'
+        hfc, ffc = fc[1], fc[2]
+        huu2, huw2 = hfc[m2:, m2:], hfc[m2:, :m2]
+        kx = ffc[m2:] + np.linalg.solve(huu2, huw2) @ ffc[:m2]
+        kw = -np.linalg.solve(huu2, huw2)
+        lgain, mgain = kx.T, kw.T  # n x p2, m2 x p2
     dk = hsi @ mgain
     ck = -hsi @ (cr + mgain @ cy)
     ak = ao + lgain @ cy + b2 @ ck
