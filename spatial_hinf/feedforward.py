@@ -172,20 +172,86 @@ def _dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     return 0.5 * (X + X.T)
 
 
+def _leading_markov(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                    rtol: float = 1e-9) -> tuple[int, np.ndarray]:
+    """First Markov parameter ``C A^(k-1) B`` (``D`` for ``k = 0``) of full column rank.
+
+    Returns ``(k, M_k)``; ``k > 0`` is a singular (``D = 0``) control path.
+    """
+    marks, M = [D], B
+    for _ in range(A.shape[0]):
+        marks.append(C @ M)
+        M = A @ M
+    scale = max(np.abs(m).max() for m in marks)
+    for k, m in enumerate(marks):
+        sv = np.linalg.svd(m, compute_uv=False)
+        if sv.size == m.shape[1] and sv[-1] > rtol * scale:
+            return k, m
+    raise SolverError("fast: no Markov parameter of the control path has full column rank, "
+                      "so the full-information Riccati does not apply; use method='lmi'")
+
+
+def _balance_system(A: np.ndarray, B: np.ndarray, C: np.ndarray,
+                    max_sweeps: int = 100) -> np.ndarray:
+    """State scaling ``sc`` (powers of 2) balancing ``[[A, B], [C, 0]]`` (SLICOT TB01ID).
+
+    ``diag(sc)^-1 A diag(sc)``, ``diag(sc)^-1 B`` and ``C diag(sc)`` make, per state,
+    the row norm (of ``A`` without the diagonal, and ``B``) and the column norm (of
+    ``A`` without the diagonal, and ``C``) nearly equal. Exact (a diagonal
+    similarity in powers of 2). Balancing ``A`` alone -- the scaling used before,
+    which added the ``B``/``C`` magnitudes on the diagonal, where balancing ignores
+    them -- left the whitened ``B2`` (norm ~5e5) and ``C1`` (~2e8) unscaled at
+    ``tau = 2``: the symplectic pencil lost its ``(lambda, 1/lambda)`` pairing and
+    the test found no level at all (the "BLAS-dependent" ``tau = 2``); balanced
+    here, every matrix of the pencil is O(1-10) and ``tau = 2`` gives the same
+    optimum as ``tau >= 3`` to 1e-13, robust to 1e-13 perturbations of the plant.
+    """
+    Aa, Ba, Ca = np.abs(A), np.abs(B), np.abs(C)
+    n = Aa.shape[0]
+    np.fill_diagonal(Aa, 0.0)
+    sc = np.ones(n)
+    for _ in range(max_sweeps):
+        done = True
+        for i in range(n):
+            c = Aa[:, i].sum() + Ca[:, i].sum()
+            r = Aa[i, :].sum() + Ba[i, :].sum()
+            if c == 0.0 or r == 0.0:
+                continue
+            f = 2.0 ** np.round(0.5 * np.log2(r / c))
+            if f == 1.0 or (c * f + r / f) >= 0.95 * (c + r):
+                continue
+            done = False
+            sc[i] *= f
+            Aa[:, i] *= f
+            Ca[:, i] *= f
+            Aa[i, :] /= f
+            Ba[i, :] /= f
+        if done:
+            break
+    return sc
+
+
 class _FullInformation:
     """Disturbance-feedforward optimum via full information, one Riccati per gamma.
 
     The plant has ``y = w`` and ``P22 = 0`` (DESIGN.md section 7, last
     paragraph), so the controller can run an exact copy of the plant and the
-    output-feedback optimum equals the full-information one. After the
-    relative-degree advance of :func:`spatial_hinf.plant.tracking_plant`,
-    ``D12`` has full column rank and each gamma is tested by the discrete FI
-    Riccati equation (Stoorvogel 1992; Green & Limebeer 1995, ch. 11)
+    output-feedback optimum equals the full-information one (paper eq. 9 with
+    the weight commuted). Each gamma is tested by the discrete FI Riccati
+    equation (Stoorvogel 1992; Green & Limebeer 1995, ch. 11)
     ``X = A'XA + C'C - (A'XB + C'D) H^{-1} (B'XA + D'C)``,
     ``H = D'D - diag(gamma^2 I, 0) + B'XB``: feasible iff a stabilising
     ``X >= 0`` exists with ``H_uu > 0`` and ``H_ww - H_wu H_uu^{-1} H_uw < 0``;
     the controller is ``u = -H_uu^{-1} ((B2'XA + D12'C1) x + H_uw w)`` run on an
     exact copy of the plant.
+
+    ``H_uu = D12'D12 + B2'XB2`` is what must be invertible, not ``D12'D12``: with
+    ``tau`` at least the relative degree ``r`` of the control path (the advance
+    of :func:`spatial_hinf.plant.tracking_plant`) ``D12`` has full column rank;
+    with ``tau < r`` the path has ``delay = r - tau`` samples (``D12 = 0``) and
+    ``B2'XB2 >= M'M > 0`` for the leading Markov parameter ``M = C1 A^(delay-1) B2``
+    (``X >= C1'C1 + A'XA``). The controls are whitened by ``M`` (``D12`` itself
+    when ``delay = 0``); the singular case is solved regularised (:meth:`solve`).
     """
 
     def __init__(self, P: GeneralizedPlant) -> None:
@@ -197,16 +263,12 @@ class _FullInformation:
         A = np.asarray(S.A, dtype=float)
         B1, B2 = S.B[:, :nw], S.B[:, nw:]
         C1, D11, D12 = S.C[:nz], S.D[:nz, :nw], S.D[:nz, nw:]
-        _, sv, Vt = np.linalg.svd(D12, full_matrices=False)
-        if sv.size < nu or sv[-1] <= 1e-12 * sv[0]:
-            raise SolverError("fast: D12 is rank deficient, so the full-information Riccati "
-                              "does not apply; use method='lmi'")
-        self.Tu = Vt.T / sv  # whitened controls: D12 Tu has orthonormal columns
+        self.delay, lead = _leading_markov(A, B2, C1, D12)
+        _, sv, Vt = np.linalg.svd(lead, full_matrices=False)
+        # whitened controls: lead @ Tu (D12 @ Tu when delay = 0) has orthonormal columns
+        self.Tu = Vt.T / sv
         B2, D12 = B2 @ self.Tu, D12 @ self.Tu
-        # exact diagonal state scaling (equilibrate A together with its input/output maps)
-        big = np.abs(A) + np.diag(np.abs(np.hstack([B1, B2])).sum(1) + np.abs(C1).sum(0))
-        _, (sc, _) = sla.matrix_balance(big + 1e-300, permute=False, separate=True)
-        self.sc = sc
+        self.sc = sc = _balance_system(A, np.hstack([B1, B2]), C1)
         self.A = A * sc[None, :] / sc[:, None]
         self.B1, self.B2, self.C1 = B1 / sc[:, None], B2 / sc[:, None], C1 * sc[None, :]
         self.D11, self.D12 = D11, D12
@@ -214,9 +276,16 @@ class _FullInformation:
         self.Q0, self.S0 = self.C1.T @ self.C1, self.C1.T @ self.Db
         self.x_scale = 1e-6 * np.linalg.norm(self.Q0, 2) / max(
             1.0 - _spectral_radius(self.A), 1e-12)
-        Pperp = np.eye(nz) - D12 @ D12.T
+        # lower bound ||P_perp D11||: the part of D11 no feedthrough of u can reach
+        if self.delay == 0:
+            Pperp = np.eye(nz) - D12 @ D12.T
+        else:  # D12 = 0 up to what the leading Markov parameter calls negligible
+            U, s12, _ = np.linalg.svd(D12, full_matrices=False)
+            U = U[:, s12 > 1e-9]
+            Pperp = np.eye(nz) - U @ U.T
         self.g_min = np.sqrt(max(np.linalg.eigvalsh(D11.T @ Pperp @ D11).max(), 0.0))
         self.why: list[str] = []
+        self.eps = 0.0  # regularisation ||[z; eps u]|| of a singular (delay > 0) path
 
     def _controller(self, Kx: np.ndarray, Kw: np.ndarray, a: np.ndarray) -> control.StateSpace:
         sc = self.sc
@@ -226,7 +295,7 @@ class _FullInformation:
 
     def exact_inverse(self) -> control.StateSpace | None:
         """Square control path, invertible ``D12``, stable zeros: ``z = 0`` exactly."""
-        if self.nz != self.nu:
+        if self.nz != self.nu or self.delay > 0:
             return None
         Dinv = np.linalg.inv(self.D12)
         Az = self.A - self.B2 @ Dinv @ self.C1
@@ -237,7 +306,7 @@ class _FullInformation:
     def test(self, g: float) -> control.StateSpace | None:
         """The central FI controller at level ``g``, or ``None`` if ``g`` is infeasible."""
         nw, nu = self.nw, self.nu
-        R = self.Db.T @ self.Db - np.diag(np.r_[np.full(nw, g * g), np.zeros(nu)])
+        R = self.Db.T @ self.Db - np.diag(np.r_[np.full(nw, g * g), np.full(nu, -self.eps ** 2)])
         try:
             X = _dare(self.A, self.Bb, self.Q0, R, self.S0)
         except (np.linalg.LinAlgError, ValueError) as exc:
@@ -272,16 +341,66 @@ class _FullInformation:
                      self.Ts)
         return hinf_norm(cl) if _spectral_radius(a) < 1.0 else np.inf
 
+    #: Regularisations tried on a singular control path (whitened units, where the
+    #: leading Markov parameter has unit singular values), largest first.
+    EPS = tuple(1e-2 * 10.0 ** (-0.5 * j) for j in range(9))
+
     def solve(self, gamma_tol: float = 1e-7,
               max_steps: int = 80) -> tuple[control.StateSpace, float, float, int]:
-        """Bisection on the Riccati test, then the best verified controller near the edge.
+        """The best verified controller: exact inversion, or the gamma bisection.
 
         Returns ``(Q, achieved, lower, steps)``: ``achieved`` is the recomputed norm
-        of the returned controller, ``lower`` the largest level the test rejected.
+        of the returned controller on the true plant, ``lower`` the largest level
+        the Riccati test rejected (for a singular path: for the regularised
+        problem that gave ``Q``; :attr:`eps` is left at its ``eps``).
+
+        A regular path (``self.delay == 0``, ``D12`` of full column rank) is solved
+        directly. A singular one (preview shorter than the relative degree,
+        ``D12 = 0``) is solvable too -- the discrete FI conditions need
+        ``D12'D12 + B2'XB2 > 0``, not ``D12'D12 > 0`` (Stoorvogel 1992) -- but its
+        central controllers are near-deadbeat and their low-frequency gain, which
+        must cancel the 1e6 reference boost, is set by rounding (measured at
+        tau = 1: the achieved norm of the central controller at a fixed level
+        scatters by 5e-4 under 1e-13 perturbations of the plant). It is
+        therefore solved regularised, ``z_eps = [z; eps u]`` (``R_uu += eps^2``),
+        for the decreasing ``eps`` of :attr:`EPS` until two in a row do not
+        improve, and the controller with the smallest norm *on the true plant*
+        is kept. Adding an output can only raise the norm, so every level is an
+        upper bound on the true problem's, and each controller is verified on
+        the true plant (measured: the regularised optimum converges like
+        ``eps^2`` down to a ~1e-5 relative noise floor).
         """
         Q = self.exact_inverse()
         if Q is not None:
             return Q, 0.0, 0.0, 1
+        if self.delay == 0:
+            return self._bisect(gamma_tol, max_steps)
+        best, steps, worse = None, 0, 0
+        for eps in self.EPS:
+            self.eps = eps
+            try:
+                res = self._bisect(gamma_tol, max_steps)
+            except SolverError:
+                res = None
+            if res is not None:
+                steps += res[3]
+                res = (*res, eps)
+            if res is not None and (best is None or res[1] < best[1] * (1.0 - 1e-9)):
+                best, worse = res, 0
+            else:
+                worse += 1
+                if worse == 2 and best is not None:
+                    break
+        if best is None:
+            raise SolverError("fast: no regularised level passed the full-information "
+                              f"Riccati test (last: {self.why[-1] if self.why else '?'}); "
+                              "try method='lmi'")
+        self.eps = best[4]
+        return best[0], best[1], best[2], steps
+
+    def _bisect(self, gamma_tol: float,
+                max_steps: int) -> tuple[control.StateSpace, float, float, int]:
+        """Bisection on the Riccati test, then the best verified controller near the edge."""
         # A level counts as feasible only when verified: the Riccati test passes AND
         # the central controller it yields achieves the level (recomputed norm). Near
         # and below the optimum the symplectic pencil is nearly degenerate and the
@@ -376,7 +495,9 @@ class FeedforwardDesign:
         Feed the reference ``tau + 1/2`` samples ahead (sampling zeros cancelled,
         DESIGN.md section 7, trap 5).
     method, status : str
-        Solver used and its status.
+        Solver used and its status (``"fast"``: ``"converged"``, or
+        ``"converged_regularised"`` when ``tau`` is below the relative degree of
+        the control path, see :func:`design_global_feedforward`).
     wall_time : float
         Seconds spent in the synthesis.
     settings : dict
@@ -629,9 +750,12 @@ def _design(kind: str, model: ModalModel, C_perf: np.ndarray, E_ref: np.ndarray,
     plant = tracking_plant(N, C_perf, E_ref, W_f=Wf, W_e=We, tau=int(tau), W_u=Wu)
     t0 = time.perf_counter()
     if method == "fast":
-        Qw, claimed, lower, iters = _FullInformation(plant).solve()
-        status = "converged"
+        fi = _FullInformation(plant)
+        Qw, claimed, lower, iters = fi.solve()
+        status = "converged" if fi.delay == 0 else "converged_regularised"
         settings = {**settings, "gamma_rejected": float(lower)}
+        if fi.delay:
+            settings["regularisation"] = float(fi.eps)
     else:
         res = hinfsyn(plant.sys, plant.nmeas, plant.ncon, method=method, solver=solver)
         Qw, claimed, iters, status = res.K, res.gamma, res.iterations, res.status
@@ -683,7 +807,14 @@ def design_global_feedforward(model: ModalModel, shapes: Any, domain: Any, *, ta
     domain : Disc, Rectangle or Polygon
         Region ``D`` of the spatial norm (the wafer).
     tau : int
-        Preview in samples (paper: 5).
+        Preview in samples, any ``tau >= 0`` (paper: 5). Below the relative degree
+        ``r`` of the control path (2 for the ZOH design model, paper Sec. 5.2) the
+        discrete problem is singular (``D12 = 0``, :func:`spatial_hinf.plant.tracking_plant`):
+        ``method="fast"`` then solves it regularised, ``[z; eps u]`` for a
+        decreasing ``eps`` (kept in ``settings["regularisation"]``, status
+        ``"converged_regularised"``), and certifies the best controller on the
+        true plant -- gamma is an upper bound, measured within ~2e-5 of the
+        optimum. gamma is non-increasing in ``tau``.
     Ts : float
         Sample time (paper: 1e-4 s).
     W_r0 : control.StateSpace, optional

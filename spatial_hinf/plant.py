@@ -408,7 +408,14 @@ def tracking_plant(N: control.StateSpace, C_perf: np.ndarray, E_ref: np.ndarray,
     W_e : array_like or control.StateSpace
         Output weight, constant ``(n_e, n_p)`` or a stable discrete filter.
     tau : int
-        Preview in samples.
+        Preview in samples (>= 0). The control path (relative degree ``r``) is
+        advanced by ``k = min(tau, r)`` samples and the reference delayed by
+        ``tau - k`` (exact: the closed loop is multiplied by the all-pass ``z^k``).
+        For ``tau >= r``, ``D12`` is the leading Markov parameter ``C A^(r-1) B``
+        (full rank, a regular problem, DESIGN.md section 7, trap 3); for
+        ``tau < r`` (less preview than the plant's delay, paper Sec. 5.2 uses
+        ``tau = 5 >= r = 2``) the problem is singular, ``D12 = 0`` (to rounding),
+        but well posed.
     commute : bool
         Use the commuted (disturbance-feedforward) form.
     W_u : control.StateSpace, optional
@@ -421,12 +428,17 @@ def tracking_plant(N: control.StateSpace, C_perf: np.ndarray, E_ref: np.ndarray,
     Returns
     -------
     GeneralizedPlant
+        ``info`` holds ``tau``, ``commuted``, ``advance`` (``k``) and
+        ``relative_degree`` (``r``).
 
     Raises
     ------
     InputError
-        If ``tau`` is below the relative degree of the control path.
+        If ``tau`` is not a non-negative integer, or no Markov parameter of the
+        control path has full rank (:func:`relative_degree`).
     """
+    if not isinstance(tau, (int, np.integer)) or isinstance(tau, bool) or tau < 0:
+        raise fail("tau", "a non-negative integer number of samples", repr(tau))
     Ts = float(N.dt)
     n_w, n_u = E_ref.shape[1], N.ninputs
     Wf = W_f if W_f.ninputs == n_w else control.append(*([W_f] * n_w))
@@ -436,19 +448,19 @@ def tracking_plant(N: control.StateSpace, C_perf: np.ndarray, E_ref: np.ndarray,
         act = N * Wu
     else:
         act = N
-    # Advance the control path by its relative degree r and delay the reference
-    # by tau - r instead: the closed loop is multiplied by the all-pass z^r, so
-    # the norm and the optimal Q are unchanged, but D12 becomes the (full-rank)
-    # leading Markov parameter -- the discrete problem is regular (trap 3).
+    # Advance the control path by k = min(tau, r) samples (r its relative degree)
+    # and delay the reference by tau - k instead: the closed loop is multiplied by
+    # the all-pass z^k, so the norm and the optimal Q are unchanged. With tau >= r,
+    # D12 becomes the (full-rank) leading Markov parameter -- the discrete problem
+    # is regular (trap 3); with tau < r the path keeps relative degree r - tau
+    # (D12 = 0, a singular problem: less preview than the plant's delay).
     r = relative_degree(act)
-    if tau < r:
-        raise fail("tau", f"a preview of at least the relative degree {r} of the "
-                   "actuator path (paper Sec. 5.2: tau >= 2)", tau)
+    k = min(int(tau), r)
     aa, ba, ca, da = ss_data(act)
-    if r > 0:
-        ca, da = ca @ np.linalg.matrix_power(aa, r), ca @ np.linalg.matrix_power(aa, r - 1) @ ba
+    if k > 0:
+        ca, da = ca @ np.linalg.matrix_power(aa, k), ca @ np.linalg.matrix_power(aa, k - 1) @ ba
     act = make_ss(aa, ba, ca, da, Ts)
-    ref = make_ss(*ss_data(delay(tau - r, n_w, Ts) * Wf), Ts)
+    ref = make_ss(*ss_data(delay(tau - k, n_w, Ts) * Wf), Ts)
     A, Bs, Cs, Ds = _blocks(ref, act, dt=Ts)
     C = np.hstack([E_ref @ Cs[0], -C_perf @ Cs[1]])
     B = scipy.linalg.block_diag(Bs[0], Bs[1])
@@ -472,13 +484,16 @@ def tracking_plant(N: control.StateSpace, C_perf: np.ndarray, E_ref: np.ndarray,
                        [np.zeros((n_w, a.shape[0])), wc]])
         D2 = np.vstack([d, np.hstack([wd, np.zeros((n_w, n_u))])])
         P = make_ss(A2, B2, C2, D2, Ts)
-    return GeneralizedPlant(P, n_w, n_u, info={"tau": tau, "commuted": commute, "advance": r})
+    return GeneralizedPlant(P, n_w, n_u, info={"tau": tau, "commuted": commute, "advance": k,
+                                               "relative_degree": r})
 
 
 def relative_degree(sys: control.StateSpace, rtol: float = 1e-9) -> int:
     """Relative degree of a discrete system: first non-negligible Markov parameter.
 
-    Paper Sec. 5.2: the preview must be at least this (``tau >= 2`` there).
+    Paper Sec. 5.2 (``tau >= 2`` there): a preview of at least this makes the
+    preview problem regular (:func:`tracking_plant`); a shorter one is singular
+    but still solvable.
 
     Parameters
     ----------

@@ -76,8 +76,26 @@ def test_preview_plant_structure(model):
         *[control.sample_system(lowpass2(), Ts, "zoh")] * 4))
 
 
+@pytest.mark.parametrize("tau", [0, 1])
+def test_preview_plant_below_relative_degree(model, tau):
+    """Issue 6, criterion 2: tau < r is no error -- the control path is advanced by
+    tau only and keeps relative degree r - tau (D12 = 0, a singular problem)."""
+    P = preview_plant(model, Lt=np.eye(9), W_r0=lowpass2(), W_e=np.eye(9), tau=tau, Ts=Ts)
+    r = P.info["relative_degree"]
+    assert r == 2 and P.info["advance"] == tau
+    S = P.sys
+    D12, C1, B2 = S.D[:9, 1:], S.C[:9], S.B[:, 1:]
+    assert np.array_equal(D12, np.zeros_like(D12))
+    # the first non-zero Markov parameter of the control path is C1 A^(r-tau-1) B2
+    lead = C1 @ np.linalg.matrix_power(S.A, r - tau - 1) @ B2
+    assert np.linalg.matrix_rank(lead) == 4
+    if tau == 0:
+        assert np.abs(C1 @ B2).max() <= 1e-12 * np.abs(lead).max()
+
+
 @pytest.mark.parametrize("kw, match", [
-    (dict(tau=-1), "tau"), (dict(tau=1), "tau"), (dict(Lt=np.eye(8)), "Lt"),
+    (dict(tau=-1), "tau"), (dict(tau=1.5), "tau"), (dict(tau=2.0), "tau"),
+    (dict(tau=True), "tau"), (dict(Lt=np.eye(8)), "Lt"),
     (dict(W_r0=control.ss(control.tf([1.0], [1.0, -1.0]))), "stable"),
     (dict(W_r0=control.append(lowpass2(), lowpass2())), "SISO"),
     (dict(Ts=1e-3), "Nyquist"), (dict(ref_modes=(12,)), "ref_modes"),
@@ -253,28 +271,83 @@ def test_local_design_exact_at_points_global_better_on_wafer(ws, model, truth_sh
     assert worse_wafer[0] < worse_wafer[1]  # global design: smaller spatial error
 
 
-def test_gamma_non_increasing_in_tau(ws, model, truth_shapes):
-    """Issue 6, criterion 2 (fast subset; tau = 3..50 in the slow variant).
+#: Issue 6, criterion 2: gamma may rise with tau by at most this relative amount
+#: (for tau >= 2 the optimum is pinned at 2.92441987240 and the computed values
+#: scatter by ~1e-14; for tau < 2 the steps are ~10 %).
+TAU_RTOL = 1e-9
 
-    tau must reach the relative degree (2) of the control path; at exactly tau = 2 the
-    Riccati pencil is so ill-conditioned that its result depends on the BLAS build
-    (measured: 2.92442 here, no level found in a fresh environment), so the tests
-    start at 3.
+
+def _non_increasing(g):
+    return all(b <= a * (1 + TAU_RTOL) for a, b in zip(g, g[1:], strict=False))
+
+
+def test_gamma_non_increasing_in_tau(ws, model, truth_shapes):
+    """Issue 6, criterion 2 (fast subset; tau = 0..50 in the slow variant).
+
+    tau below the relative degree r = 2 of the control path is a singular problem
+    (D12 = 0), solved regularised and certified; tau = 2 = r, once BLAS-build
+    dependent (the state scaling ignored B and C), gives the tau >= 3 optimum.
     """
     from spatial_hinf import design_global_feedforward
 
-    g = [design_global_feedforward(model, truth_shapes, ws.wafer, tau=t).gamma
-         for t in (3, 5, 10)]
-    assert all(b <= a * (1 + 1e-6) for a, b in zip(g, g[1:], strict=False))
+    taus = (0, 1, 2, 3, 5, 8)
+    ds = [design_global_feedforward(model, truth_shapes, ws.wafer, tau=t) for t in taus]
+    g = [d.gamma for d in ds]
+    assert _non_increasing(g), dict(zip(taus, g, strict=True))
+    assert g[0] > g[1] > g[2]  # less preview than the plant's delay costs
+    assert g[2] == pytest.approx(g[4], rel=1e-9)  # tau = r reaches the tau = 5 optimum
+    for d in ds:
+        assert d.certificate.ok and d.dc_error < 1e-4
+        assert np.max(np.abs(np.linalg.eigvals(d.K.A))) < 1
+    assert [d.status for d in ds[:2]] == ["converged_regularised"] * 2
+    assert ds[0].settings["regularisation"] > 0 and "regularisation" not in ds[2].settings
+
+
+def test_tau_equal_relative_degree_is_robust(ws, model, truth_shapes, global_design):
+    """tau = r = 2: the fast path's optimum survives 1e-13 relative perturbations of
+    the plant (what a different BLAS build does to it) and matches tau = 5."""
+    from spatial_hinf import spatial_factor, spatial_gram
+    from spatial_hinf.feedforward import _FullInformation, _paper_We, _weights
+    from spatial_hinf.plant import GeneralizedPlant, _rigid_feedback, tracking_plant
+    from spatial_hinf.synthesis._common import make_ss
+
+    Lt = spatial_factor(spatial_gram(truth_shapes, ws.wafer, quadrature="trapezoid"))
+    G = design_model(model, Ts)
+    N, _ = coprime_factors(G, _rigid_feedback(model, G))
+    Wf, Wu, _ = _weights(None, False, Ts)
+    P = tracking_plant(N, Lt, Lt[:, :1], W_f=Wf, W_e=_paper_We(9), tau=2, W_u=Wu)
+    rng = np.random.default_rng(1)
+    S = P.sys
+    for _ in range(2):
+        A, B, C = (np.asarray(m) * (1 + 1e-13 * rng.standard_normal(np.shape(m)))
+                   for m in (S.A, S.B, S.C))
+        Pp = GeneralizedPlant(make_ss(A, B, C, np.asarray(S.D), Ts), P.nmeas, P.ncon)
+        _, g, _, _ = _FullInformation(Pp).solve()
+        assert g == pytest.approx(global_design.gamma, rel=1e-9)
+
+
+def test_local_design_below_relative_degree(ws, model):
+    """tau < r for the square local problem (4 sensors, 4 actuators): no exact inversion,
+    certified all the same. tau = 0 cannot track (gamma ~0.17); at tau = 1 the reference
+    weight's own delay (f_1 is strictly proper) makes tracking exact again (gamma at
+    rounding level, found by the regularised bisection); tau = r inverts exactly."""
+    from spatial_hinf import design_local_feedforward
+
+    ds = [design_local_feedforward(model, ws.local_sensor_xy, tau=t) for t in (0, 1, 2)]
+    assert all(d.certificate.ok for d in ds)
+    assert ds[0].gamma > 1e-2 and ds[1].gamma < 1e-6 and ds[2].gamma < 1e-6
+    assert ds[2].settings["iterations"] == 1  # the exact-inversion path
 
 
 @pytest.mark.slow
 def test_gamma_non_increasing_in_tau_full(ws, model, truth_shapes):
-    from spatial_hinf import design_global_feedforward
+    """Issue 6, criterion 2: tau = 0..50, non-increasing up to TAU_RTOL."""
+    from spatial_hinf import design_global_feedforward, spatial_factor, spatial_gram
 
-    Lt = None
+    Lt = spatial_factor(spatial_gram(truth_shapes, ws.wafer, quadrature="trapezoid"))
     g = []
-    for t in range(3, 51):
+    for t in range(51):
         d = design_global_feedforward(model, truth_shapes, ws.wafer, tau=t, Lt=Lt)
+        assert d.certificate.ok
         g.append(d.gamma)
-    assert all(b <= a * (1 + 1e-6) for a, b in zip(g, g[1:], strict=False))
+    assert _non_increasing(g), dict(enumerate(g))
