@@ -213,3 +213,38 @@ def flexible_preview_plant(
     D = np.zeros((nm + k, k + n_u))
     D[nm:, :k] = dw
     return control.StateSpace(A, B, C, D, TS), k, n_u
+
+
+def wafer_tracking_plant(weight: str = "1e6", tau: int = 5):
+    """The library's global preview tracking plant on the wafer-stage benchmark's 3 + 6 mode
+    model at 10 kHz (paper eq. (9); issue 5, criteria 4-5), ``(GeneralizedPlant, nmeas, ncon)``.
+
+    Built exactly as :func:`spatial_hinf.design_global_feedforward` builds it (truth mode
+    shapes over the wafer, ``W_e = diag(20, 20, 20, 1, ...)``, heave reference), with
+    ``y = w`` (a disturbance-feedforward problem).
+
+    Parameters
+    ----------
+    weight : {"1e6", "lowpass"}
+        ``"1e6"``: the default reference weight, a 1 kHz low-pass times a boost spanning
+        1e6 in gain (DESIGN trap 4; the boost on the reference path only, ``Q = Q' b^-1``);
+        ``"lowpass"``: the paper's literal 1 kHz low-pass (``paper_weights=True``).
+    tau : int
+        Preview samples.
+    """
+    import spatial_hinf.feedforward as ff
+    from spatial_hinf.plant import _rigid_feedback, coprime_factors, design_model, tracking_plant
+    from spatial_hinf.spatial import spatial_factor, spatial_gram
+    from spatial_hinf.wafer_stage import WaferStage
+
+    if weight not in ("1e6", "lowpass"):
+        raise ValueError(f"weight: expected '1e6' or 'lowpass', found {weight!r}")
+    ws = WaferStage()
+    mc = ws.model(6).select(inputs=range(4))
+    Lt = spatial_factor(spatial_gram(lambda xy: ws.truth_shapes(xy, 9), ws.wafer,
+                                     quadrature="trapezoid"))
+    G = design_model(mc, TS)
+    N, _ = coprime_factors(G, _rigid_feedback(mc, G))
+    Wf, Wu, _ = ff._weights(None, weight == "lowpass", TS)
+    P = tracking_plant(N, Lt, Lt[:, :1], W_f=Wf, W_e=ff._paper_We(9), tau=tau, W_u=Wu)
+    return P, P.nmeas, P.ncon

@@ -70,9 +70,10 @@ def test_sb10dd_riccati(sb10dd) -> None:
     assert r.gamma_lower <= GAMMA_SB10DD * (1 + 1e-7)
 
 
-@pytest.mark.xfail(strict=False, reason="measured: the elimination LMI optimum of SB10DD lies "
-                   "at infinity in (R, S) (nearly singular Riccati solution Y); LMI+Clarabel "
-                   "certifies 111.34-111.35 (4.5e-4 above gamma_opt), not 1e-5")
+@pytest.mark.xfail(strict=False, reason="measured: the SB10DD optimum is approached with (R, S) "
+                   "growing without bound (nearly singular Riccati solution Y); with "
+                   "self-balancing and the change-of-variables controller LMI+Clarabel "
+                   "certifies 111.30297 (8.8e-5 above gamma_opt; was 4.5e-4), not 1e-5")
 def test_sb10dd_lmi(sb10dd) -> None:
     P, nm, nc = sb10dd
     r = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-6)
@@ -123,10 +124,10 @@ def test_random_plants_certified_default() -> None:
     assert stats["both"] > 0
 
 
-@pytest.mark.xfail(strict=False, reason="measured on 200 plants: both methods returned on "
-                   "190, agreeing within 1e-4 on 121; in all 69 others the LMI is above "
-                   "(median 7.9e-4, 18 above 1e-2: controller reconstruction); LMI SolverError "
-                   "on 8, Riccati InfeasibleError on 2 (singular plants)")
+@pytest.mark.xfail(strict=False, reason="measured on seeds 0-59: LMI and Riccati within 1e-4 "
+                   "on 48; the LMI is higher on the others (up to 4e-3), its optimum gamma "
+                   "being within ~4e-5 but the controller reconstruction losing the rest "
+                   "where the optimum lies at infinity in (R, S); 1 LMI SolverError")
 def test_random_plants_agreement_default() -> None:
     stats = _run_random(range(40))
     assert not stats["disagree"] and not stats["fail"]["lmi"] and not stats["fail"]["riccati"]
@@ -156,11 +157,18 @@ def test_flexible_riccati(flexible) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="measured: low-pass case certified 1.8795329 vs Riccati "
-                   "1.8795331 but 14-84 s (not < 5 s) and status optimal_inaccurate; "
-                   "1e6-weight case: Clarabel fails in the elimination LMI (SolverError)")
-def test_flexible_lmi(flexible) -> None:
-    name, P, nm, nc = flexible
+@pytest.mark.parametrize("weight", [
+    "lowpass",
+    pytest.param("1e6", marks=pytest.mark.xfail(
+        strict=False, reason="measured: Clarabel fails in the elimination LMI on this non-DF "
+        "stand-in plant (y strictly proper) with the 1e6 weight; the issue's criterion 5 is "
+        "met on the wafer-stage tracking plant (tests/test_synthesis_feedforward_plant.py)")),
+])
+def test_flexible_lmi(weight) -> None:
+    """General (non-DF) 25/27-state 10 kHz plant: status optimal, agreement with Riccati
+    (measured low-pass: 1.8795329 vs 1.8795331, but 30-80 s: Clarabel's cone-space KKT on
+    50 x 50 PSD blocks; not the < 5 s of the DF path)."""
+    P, nm, nc = flexible_preview_plant(weight)
     rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
     r = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
     _check_result(r, P, nm, nc)

@@ -37,11 +37,12 @@ from ._common import (
     validate_plant,
 )
 from ._common import balance_states as _balance
+from ._common import balanced_pair as _balanced
 from ._common import similarity as _similarity
-from .lmi import check_solver, lmi_continuous
+from .lmi import check_solver, disturbance_feedforward, lmi_continuous, lmi_df_discrete
 from .norms import hinf_norm
 from .result import Certificate, HinfResult
-from .riccati import rank_deficient, riccati_continuous, riccati_discrete
+from .riccati import _fi_gains, rank_deficient, riccati_continuous, riccati_discrete
 
 __all__ = ["hinfsyn"]
 
@@ -89,24 +90,6 @@ def _gramian_scaling(pt: Partition, ak, bk, ck, dk, reg: float = 1e-6) -> Partit
     return _balanced(pt, wc, wo, reg)
 
 
-def _balanced(pt: Partition, wc: np.ndarray, wo: np.ndarray, reg: float) -> Partition | None:
-    n = pt.n
-    mats = []
-    for w in (wc, wo):
-        w = 0.5 * (w + w.T)
-        lam = np.linalg.eigvalsh(w)
-        mats.append(w + reg * max(float(lam[-1]), 1e-300) * np.eye(n))
-    try:
-        lc = np.linalg.cholesky(mats[0])
-        lo = np.linalg.cholesky(mats[1])
-    except np.linalg.LinAlgError:
-        return None
-    u, sv, vt = np.linalg.svd(lo.T @ lc)
-    t = lc @ vt.T / np.sqrt(sv)
-    ti = (u / np.sqrt(sv)).T @ lo.T
-    return _similarity(pt, t, ti)
-
-
 def _gramian_scaling_discrete(P, base: Partition, K, nmeas, ncon, reg: float = 1e-6):
     """Discrete analogue of :func:`_gramian_scaling` (closed loop on the original plant)."""
     n = base.n
@@ -119,6 +102,31 @@ def _gramian_scaling_discrete(P, base: Partition, K, nmeas, ncon, reg: float = 1
     wc = sla.solve_discrete_lyapunov(acl, bcl @ bcl.T)[:n, :n]
     wo = sla.solve_discrete_lyapunov(acl.T, ccl.T @ ccl)[:n, :n]
     return _balanced(base, wc, wo, reg)
+
+
+def _df_preconditioned(dpt: Partition) -> tuple[Partition, float]:
+    """Coordinates for the discrete DF LMI: ``x = T x~`` with ``T^T X T = I`` for the
+    full-information Riccati solution ``X`` of the z-normalised plant at a verified level
+    near the optimum (so that the LMI's ``R = g P^{-1}`` is close to ``g I``), regularised
+    1e-11 relative; and that level ``g0`` (1 and diagonal balancing if it fails)."""
+    base = _balance(dpt)
+    try:
+        od = riccati_discrete(base, gamma_tol=1e-3)
+    except (InfeasibleError, SolverError, np.linalg.LinAlgError, ValueError):
+        return base, 1.0
+    g0 = float(od.gamma)
+    sol = _fi_gains(base.A, base.B1, base.B2, base.C1 / g0, base.D11 / g0, base.D12 / g0,
+                    1.0 + 1e-3)
+    if sol is None or not np.isfinite(g0) or g0 <= 0:
+        return base, g0 if np.isfinite(g0) and g0 > 0 else 1.0
+    x = 0.5 * (sol[0] + sol[0].T)
+    lam, v = np.linalg.eigh(x)
+    # measured on the wafer-stage tracking plant: 1e-11 leaves R within 2e-3..40 and solves
+    # in 15 Clarabel iterations; 1e-8 left R spanning 1e7 (24 iterations, 50 % slower)
+    lam = np.maximum(lam, 0.0) + 1e-11 * max(float(lam[-1]), 1e-300)
+    t = v / np.sqrt(lam)
+    ti = (v * np.sqrt(lam)).T
+    return _similarity(base, t, ti), g0
 
 
 def _scale_z(pt: Partition, g0: float) -> Partition:
@@ -292,6 +300,22 @@ def hinfsyn(
         glow = None if out.regularised else out.gamma_lower
         status = "converged_regularised" if out.regularised else "converged"
         iters = out.iterations
+    elif pt.discrete and disturbance_feedforward(pt) is not None:
+        # discrete disturbance-feedforward problem (e.g. preview feedforward, y = w): one
+        # Lyapunov matrix in discrete time (the bilinear image's D12 = P12(-1) may vanish)
+        dpt = pt.replace(D22=np.zeros_like(pt.D22))
+        base, g0 = _df_preconditioned(dpt)
+        try:
+            lo = lmi_df_discrete(_scale_z(base, g0), disturbance_feedforward(base),
+                                 solver=solver_name, gamma_tol=gamma_tol)
+        except InfeasibleError as exc:
+            hint = infeasibility_hint(P, nmeas, ncon)
+            raise InfeasibleError(f"{exc}. {hint}".strip()) from None
+        ek = np.eye(lo.ak.shape[0])
+        ak, bk, ck, dk = lo.ak, lo.bk, lo.ck, lo.dk
+        claimed, glow = lo.gamma * g0, lo.gamma_opt * g0
+        status, iters, resid = lo.status, lo.iterations, None
+        sc, d22 = None, pt.D22
     else:
         lmi_discrete = pt.discrete and domain == "discrete"
         base = pt.replace(D22=np.zeros_like(pt.D22)) if lmi_discrete else work

@@ -39,9 +39,11 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import InfeasibleError, InputError, SolverError
-from ._common import Partition
+from ._common import Partition, balanced_pair, make_ss, spectral_bound
+from .norms import hinf_norm
 
-__all__ = ["STATUS_MAP", "lmi_continuous", "LmiOutcome", "check_solver"]
+__all__ = ["STATUS_MAP", "lmi_continuous", "lmi_df_discrete", "LmiOutcome", "check_solver",
+           "disturbance_feedforward"]
 
 #: cvxpy status -> (our status, usable). The one place where solver statuses are mapped;
 #: ``optimal_inaccurate`` stays ``optimal_inaccurate`` (usable, but never reported optimal).
@@ -98,6 +100,33 @@ def _null(m: np.ndarray) -> np.ndarray:
     return vt[r:, :].T
 
 
+def _spread(r: np.ndarray, s: np.ndarray) -> float:
+    """Eigenvalue spread of the pair ``(R, S)``: the conditioning the solver sees."""
+    ev = np.concatenate([np.linalg.eigvalsh(0.5 * (r + r.T)), np.linalg.eigvalsh(0.5 * (s + s.T))])
+    if ev.size == 0:
+        return 1.0
+    if np.min(ev) <= 0:
+        return np.inf
+    return float(np.max(ev) / np.min(ev))
+
+
+def _achieves(pt: Partition, ak, bk, ck, dk, level: float) -> bool:
+    """Whether the closed loop ``F_l(pt, K)`` is stable with norm ``<= level``."""
+    return bool(_closed_norm(pt, ak, bk, ck, dk) <= level)
+
+
+def _closed_norm(pt: Partition, ak, bk, ck, dk) -> float:
+    """H-infinity norm of ``F_l(pt, K)`` (``D22 = 0``); ``inf`` if unstable."""
+    acl = np.block([[pt.A + pt.B2 @ dk @ pt.C2, pt.B2 @ ck], [bk @ pt.C2, ak]])
+    disc = pt.discrete
+    if not np.all(np.isfinite(acl)) or spectral_bound(acl, disc) >= (1.0 if disc else 0.0):
+        return float("inf")
+    bcl = np.vstack([pt.B1 + pt.B2 @ dk @ pt.D21, bk @ pt.D21])
+    ccl = np.hstack([pt.C1 + pt.D12 @ dk @ pt.C2, pt.D12 @ ck])
+    dcl = pt.D11 + pt.D12 @ dk @ pt.D21
+    return float(hinf_norm(make_ss(acl, bcl, ccl, dcl, pt.dt if disc else 0)))
+
+
 def _sym(e: Any) -> Any:
     return 0.5 * (e + e.T)
 
@@ -135,7 +164,10 @@ def _elimination(
     eps: float,
     discrete: bool = False,
     bound: float = 1e4,
+    fi_only: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, float, str, int]:
+    """Elimination LMIs; ``fi_only`` keeps only the ``R`` inequality with ``R > 0`` (the
+    full-information problem: the ``S`` inequality and the coupling are then void)."""
     a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2
     d11, d12, d21 = pt.D11, pt.D12, pt.D21
     n = pt.n
@@ -170,7 +202,9 @@ def _elimination(
             ]
         )
     w2 = sla.block_diag(n21, np.eye(p1))
-    if discrete:
+    if fi_only:
+        ms = None
+    elif discrete:
         ms = cp.bmat(
             [
                 [a.T @ s @ a - s, a.T @ s @ b1, c1.T],
@@ -188,20 +222,28 @@ def _elimination(
         )
     if w1.shape[1]:
         cons.append(_sym(w1.T @ mr @ w1) << -marg * np.eye(w1.shape[1]))
-    if w2.shape[1]:
-        cons.append(_sym(w2.T @ ms @ w2) << -marg * np.eye(w2.shape[1]))
-    cons.append(cp.bmat([[r, np.eye(n)], [np.eye(n), s]]) >> marg * np.eye(2 * n))
+    if fi_only:
+        cons.append(r >> marg * np.eye(n))
+    else:
+        if w2.shape[1]:
+            cons.append(_sym(w2.T @ ms @ w2) << -marg * np.eye(w2.shape[1]))
+        cons.append(cp.bmat([[r, np.eye(n)], [np.eye(n), s]]) >> marg * np.eye(2 * n))
     if t is None:
         obj = cp.Minimize(g)
     else:
         # centring: bounded R, S (the optimum of step 1 may lie at infinity when the
         # Riccati solutions are singular), maximal margin
-        cons += [r << bound * np.eye(n), s << bound * np.eye(n), t <= 1.0]
+        cons += [r << bound * np.eye(n), t <= 1.0]
+        if not fi_only:
+            cons.append(s << bound * np.eye(n))
         obj = cp.Maximize(t)
     prob = cp.Problem(obj, cons)
     status, it = _solve(prob, solver, "elimination LMI" if t is None else "centring LMI")
     gval = float(g.value) if t is None else float(gamma_fixed)
-    return np.array(r.value), np.array(s.value), gval, status, it
+    if t is not None and not float(t.value) > 0:
+        raise InfeasibleError(f"centring LMI: no strictly feasible (R, S) within the bound "
+                              f"{bound:.3g} at gamma = {gval:.8g} (margin {float(t.value):.3g})")
+    return np.array(r.value), (None if fi_only else np.array(s.value)), gval, status, it
 
 
 def _controller_lmi(
@@ -317,6 +359,278 @@ def _controller_lmi(
     return ak, bk, ck, dk, gv, resid, status, it
 
 
+def _cov_controller(
+    pt: Partition,
+    solver: str,
+    gamma_fixed: float,
+    bound: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, str, int]:
+    """Centred change-of-variables LMI at a fixed level and the explicit controller.
+
+    Scherer, Gahinet & Chilali (1997), continuous time, ``D22 = 0``: with
+    ``[[Y, I], [I, X]] > 0`` and the new variables ``(Ahat, Bhat, Chat, Dhat)`` the
+    bounded real lemma of the closed loop is linear. At ``gamma_fixed`` the margin ``t`` is
+    maximised (``X, Y <= bound I``), which keeps ``I - X Y`` away from singular, and the
+    controller follows by linear algebra::
+
+        N M^T = I - X Y              (SVD, balanced factors)
+        DK = Dhat,  CK = (Chat - DK C2 Y) M^{-T},  BK = N^{-1} (Bhat - X B2 DK)
+        AK = N^{-1} (Ahat - N BK C2 Y - X B2 CK M^T - X (A + B2 DK C2) Y) M^{-T}
+
+    Returns ``(ak, bk, ck, dk, margin, status, iterations)``.
+    """
+    a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2
+    d11, d12, d21 = pt.D11, pt.D12, pt.D21
+    n = pt.n
+    m1, m2, p1, p2 = pt.dims
+    x = cp.Variable((n, n), symmetric=True)
+    y = cp.Variable((n, n), symmetric=True)
+    ah = cp.Variable((n, n))
+    bh = cp.Variable((n, p2))
+    ch = cp.Variable((m2, n))
+    dh = cp.Variable((m2, p2))
+    t = cp.Variable()
+    g = gamma_fixed
+    b2c = b2 @ ch
+    bc2 = bh @ c2
+    m11 = a @ y + y @ a.T + b2c + b2c.T
+    m22 = a.T @ x + x @ a + bc2 + bc2.T
+    m21 = ah + (a + b2 @ dh @ c2).T
+    m31 = (b1 + b2 @ dh @ d21).T
+    m32 = (x @ b1 + bh @ d21).T
+    m41 = c1 @ y + d12 @ ch
+    m42 = c1 + d12 @ dh @ c2
+    m43 = d11 + d12 @ dh @ d21
+    big = cp.bmat([
+        [m11, m21.T, m31.T, m41.T],
+        [m21, m22, m32.T, m42.T],
+        [m31, m32, -g * np.eye(m1), m43.T],
+        [m41, m42, m43, -g * np.eye(p1)],
+    ])
+    size = 2 * n + m1 + p1
+    cons = [
+        _sym(big) << -t * np.eye(size),
+        cp.bmat([[y, np.eye(n)], [np.eye(n), x]]) >> t * np.eye(2 * n),
+        x << bound * np.eye(n), y << bound * np.eye(n),
+        t <= 1.0,
+    ]
+    prob = cp.Problem(cp.Maximize(t), cons)
+    status, it = _solve(prob, solver, "controller LMI (change of variables)")
+    tv = float(t.value)
+    if not tv > 0:
+        raise InfeasibleError(f"controller LMI: no strictly feasible point within the bound "
+                              f"{bound:.3g} at gamma = {g:.8g} (margin {tv:.3g})")
+    xv, yv = np.array(x.value), np.array(y.value)
+    xv, yv = 0.5 * (xv + xv.T), 0.5 * (yv + yv.T)
+    u, sv, vt = np.linalg.svd(np.eye(n) - xv @ yv)
+    if sv[-1] <= 1e-13 * max(sv[0], 1e-300):
+        raise SolverError("controller LMI: I - X Y is singular at the centred point; "
+                          "try a larger gamma_tol")
+    rs = np.sqrt(sv)
+    n_mat = u * rs  # N, and M^T = diag(rs) V^T, so that N M^T = I - X Y
+    mt = rs[:, None] * vt  # M^T
+    mit = vt.T / rs  # M^{-T}
+    ni = u.T / rs[:, None]  # N^{-1}
+    dk = np.array(dh.value)
+    ck = (np.array(ch.value) - dk @ c2 @ yv) @ mit
+    bk = ni @ (np.array(bh.value) - xv @ b2 @ dk)
+    ak = ni @ (np.array(ah.value) - n_mat @ bk @ c2 @ yv - xv @ b2 @ ck @ mt
+               - xv @ (a + b2 @ dk @ c2) @ yv) @ mit
+    return ak, bk, ck, dk, tv, status, it
+
+
+def disturbance_feedforward(pt: Partition) -> np.ndarray | None:
+    """``D21^{-1}`` if ``pt`` is a disturbance-feedforward (DF) problem, else ``None``.
+
+    DF (Zhou, Doyle & Glover 1996, Sec. 16.7): ``D21`` square and invertible and
+    ``A - B1 D21^{-1} C2`` stable. Then ``w`` can be reconstructed exactly from ``y`` by
+    a plant copy, the output-feedback optimum equals the full-information one, and the
+    coupling with a second Lyapunov matrix is void (``S`` may grow without bound).
+    Preview feedforward plants are of this kind (paper eq. (9): ``y`` is the previewed
+    reference).
+    """
+    m1, _, _, p2 = pt.dims
+    if m1 != p2 or m1 == 0:
+        return None
+    if np.linalg.cond(pt.D21) > 1e8:
+        return None
+    di = np.linalg.inv(pt.D21)
+    if pt.n and spectral_bound(pt.A - pt.B1 @ di @ pt.C2, pt.discrete) >= (
+            1.0 - 1e-9 if pt.discrete else -1e-9 * max(np.linalg.norm(pt.A, 2), 1.0)):
+        return None
+    return di
+
+
+def _fi_lmi(
+    pt: Partition,
+    solver: str,
+    gamma_fixed: float | None,
+    eps: float,
+    bound: float = 1e4,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, str, int]:
+    """Full-information state-feedback LMI (one Lyapunov matrix), continuous time.
+
+    With ``u = F x + L w``, ``Z = F R`` (Bernussou et al. 1989 change of variables) the
+    dual bounded real lemma of the closed loop is linear in ``(R, Z, L, gamma)``::
+
+        [[A R + R A^T + B2 Z + Z^T B2^T, B1 + B2 L, (C1 R + D12 Z)^T],
+         [(B1 + B2 L)^T,                 -g I,      (D11 + D12 L)^T ],
+         [C1 R + D12 Z,                  D11 + D12 L,  -g I         ]] < 0,   R > 0.
+
+    ``gamma_fixed=None`` minimises ``g``; otherwise the margin is maximised at that level
+    with ``R <= bound I`` (a centred point, so that ``F = Z R^{-1}`` is well conditioned).
+    Returns ``(R, F, L, g, margin, status, iterations)``.
+    """
+    a, b1, b2, c1 = pt.A, pt.B1, pt.B2, pt.C1
+    d11, d12 = pt.D11, pt.D12
+    n = pt.n
+    m1, m2, p1, _ = pt.dims
+    r = cp.Variable((n, n), symmetric=True)
+    z = cp.Variable((m2, n))
+    lw = cp.Variable((m2, m1))
+    if gamma_fixed is None:
+        g = cp.Variable(nonneg=True)
+        t = None
+        marg = eps
+    else:
+        g = gamma_fixed
+        t = cp.Variable()
+        marg = t
+    b2z = b2 @ z
+    bw = b1 + b2 @ lw
+    cz = c1 @ r + d12 @ z
+    dw = d11 + d12 @ lw
+    big = cp.bmat([
+        [a @ r + r @ a.T + b2z + b2z.T, bw, cz.T],
+        [bw.T, -g * np.eye(m1), dw.T],
+        [cz, dw, -g * np.eye(p1)],
+    ])
+    cons = [_sym(big) << -marg * np.eye(n + m1 + p1), r >> marg * np.eye(n)]
+    if t is None:
+        obj = cp.Minimize(g)
+    else:
+        cons += [r << bound * np.eye(n), t <= 1.0]
+        obj = cp.Maximize(t)
+    prob = cp.Problem(obj, cons)
+    status, it = _solve(prob, solver, "full-information LMI" if t is None
+                        else "full-information centring LMI")
+    tv = eps if t is None else float(t.value)
+    if t is not None and not tv > 0:
+        raise InfeasibleError(f"full-information LMI: no strictly feasible point within the "
+                              f"bound {bound:.3g} at gamma = {gamma_fixed:.8g} (margin {tv:.3g})")
+    rv = np.array(r.value)
+    rv = 0.5 * (rv + rv.T)
+    gv = float(g.value) if t is None else float(gamma_fixed)
+    try:
+        f = np.linalg.solve(rv, np.array(z.value).T).T  # Z R^{-1}
+    except np.linalg.LinAlgError:
+        raise SolverError("full-information LMI: R is singular; try a larger gamma_tol") from None
+    return rv, f, np.array(lw.value), gv, tv, status, it
+
+
+def _df_controller(pt: Partition, di: np.ndarray, f: np.ndarray, lw: np.ndarray):
+    """Output-feedback controller of a DF problem from full-information gains ``(F, L)``.
+
+    A plant copy driven by ``w^ = D21^{-1} (y - C2 x^)``, ``u = F x^ + L w^``; the error
+    ``x - x^`` obeys ``e' = (A - B1 D21^{-1} C2) e`` and is not excited by ``w``, so the
+    closed loop has the full-information transfer function.
+    """
+    a, b1, b2, c2 = pt.A, pt.B1, pt.B2, pt.C2
+    ck = f - lw @ di @ c2
+    ak = a - b1 @ di @ c2 + b2 @ ck
+    bk = (b1 + b2 @ lw) @ di
+    dk = lw @ di
+    return ak, bk, ck, dk
+
+
+def _lmi_df(pt: Partition, di: np.ndarray, solver: str, gamma_tol: float,
+            eps: float) -> LmiOutcome:
+    """DF problem: minimise gamma in the full-information LMI, then a centred controller."""
+    r, f0, l0, gopt, _, st1, it = _fi_lmi(pt, solver, None, eps)
+    bound = 1e2 * max(float(np.max(np.linalg.eigvalsh(r))) if pt.n else 1.0, 1.0)
+    last: Exception | None = None
+    # the optimal point first (its gains are often already within the tolerance), then
+    # centred points at growing back-offs
+    tries = [(d, centred) for d in 0.5 * gamma_tol * 4.0 ** np.arange(12) if d <= 2e-2
+             for centred in (False, True)]
+    for delta, centred in tries:
+        g1 = gopt * (1.0 + delta)
+        try:
+            if centred:
+                _, f, lw, _, tv, st2, i2 = _fi_lmi(pt, solver, g1, eps, bound)
+                it += i2
+            else:
+                f, lw, tv, st2 = f0, l0, eps, st1
+            ak, bk, ck, dk = _df_controller(pt, di, f, lw)
+            if _achieves(pt, ak, bk, ck, dk, g1 * (1.0 + 1e-6)):
+                status = "optimal" if st1 == st2 == "optimal" else "optimal_inaccurate"
+                return LmiOutcome(ak, bk, ck, dk, g1, gopt, status, it, tv)
+            last = SolverError(f"full-information controller misses gamma = {g1:.8g}")
+        except (SolverError, InfeasibleError) as exc:
+            last = exc
+    raise SolverError(f"full-information controller failed at back-offs up to 2e-2 ({last}); "
+                      "try solver='SCS', method='riccati' or a larger gamma_tol")
+
+
+def lmi_df_discrete(pt: Partition, di: np.ndarray, *, solver: str = "CLARABEL",
+                    gamma_tol: float = 1e-4, eps: float = 1e-9) -> LmiOutcome:
+    """Discrete disturbance-feedforward problem: one-Lyapunov-matrix LMI, explicit gains.
+
+    1. the full-information elimination LMI in discrete time (only the ``R`` inequality of
+       Gahinet & Apkarian 1994 with ``R > 0``), minimising gamma;
+    2. at ``g1 = gamma (1 + delta)`` a centred ``R``; ``P = g1 R^{-1}`` satisfies the strict
+       discrete bounded-real Riccati inequality and gives the full-information gains
+       (Green & Limebeer 1995, ch. 11) ``u = F x + L w``::
+
+           H = [D11 D12]^T [D11 D12] - diag(g1^2 I, 0) + [B1 B2]^T P [B1 B2]
+           F = -H_uu^{-1} (B2^T P A + D12^T C1),   L = -H_uu^{-1} H_uw;
+
+    3. the DF controller (:func:`_df_controller`), accepted when its closed loop verifiably
+       achieves ``g1`` (else ``delta`` grows, bounded).
+
+    ``pt`` should be scaled (states and ``z``) so that gamma is about one.
+    """
+    su = 1.0 / np.maximum(np.linalg.norm(np.vstack([pt.B2, pt.D12]), axis=0), 1e-300)
+    sp = pt.replace(B2=pt.B2 * su, D12=pt.D12 * su)
+    r, _, gopt, st1, it = _elimination(sp, solver, None, eps, True, fi_only=True)
+    bound = 1e2 * max(float(np.max(np.linalg.eigvalsh(r))) if pt.n else 1.0, 1.0)
+    a, b1, b2, c1, d11, d12 = sp.A, sp.B1, sp.B2, sp.C1, sp.D11, sp.D12
+    m1 = b1.shape[1]
+    bb = np.hstack([b1, b2])
+    db = np.hstack([d11, d12])
+    last: Exception | None = None
+    delta = 0.5 * gamma_tol
+    # the optimal R is strictly feasible at every g1 > gopt (the LMI is monotone in g):
+    # try it first at each level, and a centred R (one more SDP) only if that fails
+    tries = [(d, centred) for d in 0.5 * gamma_tol * 4.0 ** np.arange(12) if d <= 2e-2
+             for centred in (False, True)]
+    for delta, centred in tries:
+        g1 = gopt * (1.0 + delta)
+        try:
+            if centred:
+                rc, _, _, st2, i2 = _elimination(sp, solver, g1, eps, True, bound=bound,
+                                                 fi_only=True)
+                it += i2
+            else:
+                rc, st2 = r, st1
+            pm = g1 * np.linalg.inv(0.5 * (rc + rc.T))
+            h = db.T @ db + bb.T @ pm @ bb
+            h[:m1, :m1] -= g1 * g1 * np.eye(m1)
+            huu = 0.5 * (h[m1:, m1:] + h[m1:, m1:].T)
+            f = -np.linalg.solve(huu, b2.T @ pm @ a + d12.T @ c1)
+            lw = -np.linalg.solve(huu, h[m1:, :m1])
+            ak, bk, ck, dk = _df_controller(sp, di, f, lw)
+            if _achieves(sp, ak, bk, ck, dk, g1 * (1.0 + 1e-6)):
+                status = "optimal" if st1 == st2 == "optimal" else "optimal_inaccurate"
+                return LmiOutcome(ak, bk, su[:, None] * ck, su[:, None] * dk, g1, gopt,
+                                  status, it, 0.0)
+            last = SolverError(f"full-information controller misses gamma = {g1:.8g}")
+        except (SolverError, InfeasibleError, np.linalg.LinAlgError) as exc:
+            last = exc
+    raise SolverError(f"full-information controller failed at back-offs up to 2e-2 ({last}); "
+                      "try solver='SCS', method='riccati' or a larger gamma_tol")
+
+
 def lmi_continuous(
     pt: Partition,
     *,
@@ -324,6 +638,8 @@ def lmi_continuous(
     gamma_tol: float = 1e-4,
     eps: float = 1e-9,
     discrete: bool = False,
+    max_rebalance: int = 3,
+    structure: str = "auto",
 ) -> LmiOutcome:
     """Elimination-form H-infinity LMI synthesis for a (well scaled) continuous plant.
 
@@ -352,6 +668,10 @@ def lmi_continuous(
     SolverError, InfeasibleError
         Mapped from the cvxpy status through :data:`STATUS_MAP`.
     """
+    if not discrete:
+        di = disturbance_feedforward(pt)
+        if di is not None and structure == "auto":
+            return _lmi_df(pt, di, solver, gamma_tol, eps)
     # u and y scaling (the kernels are invariant; the controller matrices become O(1))
     su = 1.0 / np.maximum(np.linalg.norm(np.vstack([pt.B2, pt.D12]), axis=0), 1e-300)
     sy = 1.0 / np.maximum(np.linalg.norm(np.hstack([pt.C2, pt.D21]), axis=1), 1e-300)
@@ -363,47 +683,93 @@ def lmi_continuous(
     except SolverError:
         # measured: on the 1e6-weight plant the u/y-scaled kernels made Clarabel fail while
         # the unscaled ones did not (the kernels are the same subspaces)
-        r, s, gopt, st1, it1 = _elimination(pt0, solver, None, eps, discrete)
+        pt = pt0
+        su = np.ones(pt.B2.shape[1])
+        sy = np.ones(pt.C2.shape[0])
+        r, s, gopt, st1, it1 = _elimination(pt, solver, None, eps, discrete)
+    # self-balancing: re-pose the LMIs in the coordinates where the solver's own (R, S)
+    # are equal and diagonal, and solve again, until the spread of (R, S) stops shrinking
+    # (the controller maps y to u, so the plant's state coordinates do not enter it)
+    for _ in range(max_rebalance):
+        spread = _spread(r, s)
+        nb = balanced_pair(pt, r, s, 0.0)
+        if nb is None or spread < 1e2:
+            break
+        try:
+            r2, s2, g2, st2_, i2_ = _elimination(nb, solver, None, eps, discrete)
+        except (SolverError, InfeasibleError):
+            break
+        it1 += i2_
+        if _spread(r2, s2) >= spread or g2 > gopt:
+            break  # keep the coordinates that gave the lowest gamma
+        pt, r, s, gopt, st1 = nb, r2, s2, g2, st2_
     last: Exception | None = None
     it2 = 0
     st2 = st1
     best = None
-    rs_bound = 1e4  # measured: larger bounds make Clarabel fail in the centring step
+    # centring bound relative to the (balanced) solution's scale
+    rs_bound = 1e2 * max(float(np.max(np.linalg.eigvalsh(r))),
+                         float(np.max(np.linalg.eigvalsh(s))), 1.0)
     good = gopt * (1.0 + max(gamma_tol, 1e-6))
-    # first directly from the optimal (R, S), then from centred (R, S) at increasing
-    # back-offs (bounded); keep the best controller bound
-    deltas = sorted({0.0, 0.5 * gamma_tol, 1e-4, 1e-3, 3e-3, 1e-2})
-    for delta in deltas:
-        try:
-            if delta == 0.0:
-                r2, s2 = r, s
-            else:
-                r2, s2, _, st2, i2 = _elimination(pt, solver, gopt * (1.0 + delta), eps,
-                                                  discrete, bound=rs_bound)
-                it2 += i2
-            out = None
-            for tw in (1e-10, 1e-6, 1e-3):
-                try:
-                    out = _controller_lmi(pt, r2, s2, solver, eps, discrete, theta_weight=tw)
-                    break
-                except SolverError as exc:
-                    last = exc
-            if out is None:
+    if not discrete:
+        # continuous: centred change-of-variables LMI at gopt (1 + delta), explicit
+        # controller, accepted once its closed loop verifiably achieves the level;
+        # delta grows geometrically (the solver's gopt may be slightly optimistic)
+        delta = 0.5 * gamma_tol
+        while best is None and delta <= 2e-2:
+            g1 = gopt * (1.0 + delta)
+            try:
+                ak, bk, ck, dk, tv, st3, i3 = _cov_controller(pt, solver, g1, rs_bound)
+                it2 += i3
+                nrm = _closed_norm(pt, ak, bk, ck, dk)
+                if nrm <= g1 * (1.0 + 1e-6):
+                    best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
+                else:
+                    last = SolverError(f"reconstructed controller misses gamma = {g1:.8g}")
+            except (SolverError, InfeasibleError) as exc:
+                last = exc
+            delta *= 4.0
+    if best is None or best[8] > good:
+        # controller LMI on the closed-loop Lyapunov matrix built from (R, S): first the
+        # optimal (R, S), then centred ones at increasing back-offs (bounded); the
+        # best verified controller of both constructions is kept
+        deltas = sorted({0.0, 0.5 * gamma_tol, 1e-4, 1e-3, 3e-3, 1e-2})
+        for delta in deltas:
+            try:
+                if delta == 0.0:
+                    r2, s2 = r, s
+                else:
+                    r2, s2, _, st2, i2 = _elimination(pt, solver, gopt * (1.0 + delta), eps,
+                                                      discrete, bound=rs_bound)
+                    it2 += i2
+                out = None
+                for tw in (1e-10, 1e-6, 1e-3):
+                    try:
+                        out = _controller_lmi(pt, r2, s2, solver, eps, discrete,
+                                              theta_weight=tw)
+                        break
+                    except SolverError as exc:
+                        last = exc
+                if out is None:
+                    continue
+            except (SolverError, InfeasibleError) as exc:
+                last = exc
                 continue
-        except (SolverError, InfeasibleError) as exc:
-            last = exc
-            continue
-        it2 += out[7]
-        if best is None or out[4] < best[4]:
-            best = out
-        if best[4] <= good:
-            break
+            it2 += out[7]
+            nrm = _closed_norm(pt, *out[:4])
+            if not nrm <= out[4] * (1.0 + 1e-6):
+                last = SolverError(f"controller LMI's controller misses its bound {out[4]:.8g}")
+                continue
+            if best is None or nrm < best[8]:
+                best = (*out, nrm)
+            if best[8] <= good:
+                break
     if best is None:
         raise SolverError(
             f"controller reconstruction failed at back-offs up to 1e-2 ({last}); try "
             "solver='SCS', method='riccati' or a larger gamma_tol"
         )
-    ak, bk, ck, dk, gk, resid, st3, it3 = best
+    ak, bk, ck, dk, gk, resid, st3, it3, _ = best
     bk = bk * sy[None, :]
     ck = su[:, None] * ck
     dk = su[:, None] * dk * sy[None, :]
