@@ -250,6 +250,7 @@ def test_infeasible_undetectable(method) -> None:
         ({"solver": "NOPE"}, "solver: expected one of the installed"),
         ({"gamma_tol": -1.0}, "gamma_tol"),
         ({"domain": "z"}, "domain"),
+        ({"structure": "df"}, "structure: expected 'auto' or 'general'"),
     ],
 )
 def test_bad_arguments(kwargs, match) -> None:

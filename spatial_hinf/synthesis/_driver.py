@@ -176,6 +176,7 @@ def hinfsyn(
     gamma_tol: float = 1e-4,
     regularisation: float = 1e-6,
     domain: str = "continuous",
+    structure: str = "auto",
 ) -> HinfResult:
     """H-infinity synthesis with an independently certified result.
 
@@ -212,6 +213,13 @@ def hinfsyn(
         measured better conditioned on 10 kHz plants whose poles crowd ``z = 1``). Both are
         slow to converge when the optimum lies at infinity in the LMI variables (singular
         Riccati solutions; e.g. the SB10DD example). Ignored for continuous plants.
+
+    structure : {"auto", "general"}
+        For ``method="lmi"``: ``"auto"`` detects disturbance-feedforward plants (``D21``
+        square and invertible, ``A - B1 D21^{-1} C2`` stable; e.g. preview feedforward,
+        ``y = w``), whose output-feedback optimum is the full-information one, and solves
+        them with one Lyapunov matrix (discrete plants in discrete time); ``"general"``
+        always uses the two-matrix elimination LMIs. Ignored for ``"riccati"``.
 
     Returns
     -------
@@ -251,6 +259,8 @@ def hinfsyn(
     regularisation = check_positive("regularisation", regularisation)
     if domain not in ("discrete", "continuous"):
         raise fail("domain", "'discrete' or 'continuous'", repr(domain))
+    if structure not in ("auto", "general"):
+        raise fail("structure", "'auto' or 'general'", repr(structure))
 
     from .assumptions import infeasibility_hint
 
@@ -300,7 +310,7 @@ def hinfsyn(
         glow = None if out.regularised else out.gamma_lower
         status = "converged_regularised" if out.regularised else "converged"
         iters = out.iterations
-    elif pt.discrete and disturbance_feedforward(pt) is not None:
+    elif structure == "auto" and pt.discrete and disturbance_feedforward(pt) is not None:
         # discrete disturbance-feedforward problem (e.g. preview feedforward, y = w): one
         # Lyapunov matrix in discrete time (the bilinear image's D12 = P12(-1) may vanish)
         dpt = pt.replace(D22=np.zeros_like(pt.D22))
@@ -347,7 +357,7 @@ def hinfsyn(
                                 C1=base.C1 / ra, C2=base.C2 / ra)
         try:
             lo = lmi_continuous(_scale_z(base, g0), solver=solver_name, gamma_tol=gamma_tol,
-                                discrete=lmi_discrete)
+                                discrete=lmi_discrete, structure=structure)
         except InfeasibleError as exc:
             hint = infeasibility_hint(P, nmeas, ncon)
             raise InfeasibleError(f"{exc}. {hint}".strip()) from None

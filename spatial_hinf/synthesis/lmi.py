@@ -1,11 +1,11 @@
-"""Bounded-real-lemma LMI synthesis (Gahinet & Apkarian 1994 elimination form) in cvxpy.
+"""Bounded-real-lemma LMI synthesis in cvxpy (Gahinet & Apkarian 1994; Scherer et al. 1997).
 
-The LMIs are posed in continuous time: discrete plants are mapped there by the exact
-bilinear map (:func:`~spatial_hinf.synthesis._common.bilinear_d2c`), which preserves
+General plants are posed in continuous time: discrete plants are mapped there by the
+exact bilinear map (:func:`~spatial_hinf.synthesis._common.bilinear_d2c`), which preserves
 stability and the H-infinity norm and is far better conditioned than the discrete
 formulas for a 10 kHz model whose poles crowd near ``z = 1`` (DESIGN section 8).
 
-Three cvxpy problems are solved:
+General (output-feedback) plants, :func:`lmi_continuous`:
 
 1. elimination LMIs in ``R, S`` (Gahinet & Apkarian 1994, Thm. 4.3), minimising gamma::
 
@@ -13,12 +13,19 @@ Three cvxpy problems are solved:
        [N21 0; 0 I]^T [[A^T S + S A, S B1, C1^T], [B1^T S, -g I, D11^T], [C1, D11, -g I]] [..] < 0
        [[R, I], [I, S]] >= 0,     N12 = ker [B2^T D12^T],   N21 = ker [C2 D21];
 
-2. the same at the fixed level ``g1 = g*(1 + delta)`` maximising the margin, which gives
-   a well-centred ``(R, S)`` (the optimum of 1 lies on the boundary);
-3. the controller LMI: with the closed-loop Lyapunov matrix
-   ``X = [[S, N], [N^T, I]]``, ``N N^T = S - R^{-1}`` (so that ``X^{-1}`` has leading
-   block ``R``), the bounded real lemma is linear in the controller matrices
-   ``Theta = [[AK, BK], [CK, DK]]``; minimise gamma over ``Theta``.
+   re-solved (at most ``max_rebalance`` times) in the state coordinates where the
+   previous ``(R, S)`` are equal and diagonal, while that lowers gamma and the spread;
+2. the controller at ``g1 = g (1 + delta)``, ``delta`` from ``gamma_tol / 2`` growing
+   geometrically: the centred change-of-variables LMI (Scherer, Gahinet & Chilali 1997)
+   with the controller by explicit formulas; if that misses ``gamma_tol``, also the
+   controller LMI on the closed-loop Lyapunov matrix built from centred ``(R, S)``.
+   The best controller whose closed loop verifiably achieves its level is returned.
+
+Disturbance-feedforward plants (``D21`` invertible, ``A - B1 D21^{-1} C2`` stable; the
+preview feedforward plant of paper eq. (9) with ``y = w``): the output-feedback optimum
+is the full-information one, so one Lyapunov matrix suffices (:func:`_lmi_df`,
+continuous; :func:`lmi_df_discrete`, discrete, posed in discrete time because the
+bilinear image of such a plant can have ``D12 = P12(-1) ~ 0``).
 
 A singular plant (rank-deficient ``D12``/``D21``) needs no special treatment: only the
 kernels change.
@@ -27,6 +34,10 @@ References
 ----------
 P. Gahinet and P. Apkarian, "A linear matrix inequality approach to H-infinity control",
 Int. J. Robust Nonlinear Control 4 (1994) 421-448.
+C. Scherer, P. Gahinet and M. Chilali, "Multiobjective output-feedback control via LMI
+optimization", IEEE Trans. Automat. Control 42 (1997) 896-911.
+K. Zhou, J. C. Doyle and K. Glover, Robust and Optimal Control, Prentice Hall 1996,
+Sec. 16.7 (disturbance feedforward).
 """
 
 from __future__ import annotations
@@ -658,6 +669,11 @@ def lmi_continuous(
     discrete : bool
         Use the discrete-time bounded real lemma (DESIGN section 8 formulas) instead of
         the continuous one; ``pt`` is then a discrete plant.
+    max_rebalance : int
+        Maximal number of re-solves in self-balanced coordinates (step 1 above).
+    structure : {"auto", "general"}
+        ``"auto"`` solves continuous disturbance-feedforward plants with one Lyapunov
+        matrix; ``"general"`` always uses the elimination LMIs.
 
     Returns
     -------
