@@ -1,40 +1,79 @@
 """Feedforward synthesis benchmark (issue 6): lmi / riccati / fast, and gamma versus tau.
 
 On the wafer-stage benchmark's 3 + 6 mode model (truth shapes over the wafer):
-the default global design with each method, the literal paper weights, and the
-fast path for tau = 0..10, 20, 50, 100 (issue 6, criterion 2: gamma non-increasing
-in tau, tau = 100 solves). Below the relative degree (2) of the control path the
-problem is singular (D12 = 0) and solved regularised ("converged_regularised",
-its eps in the last column). Prints tables; ``--json`` saves them.
+the default global design with each method (median wall time of ``--repeat`` runs), the
+literal paper weights, the generic two-Lyapunov-matrix LMI (``hinfsyn(...,
+structure="general")``, which does not exploit the disturbance-feedforward structure) in
+both LMI domains, the speed ratios, and the fast path for tau = 0..10, 20, 50, 100
+(issue 6, criterion 2: gamma non-increasing in tau, tau = 100 solves). Below the
+relative degree (2) of the control path the problem is singular (D12 = 0) and solved
+regularised ("converged_regularised", its eps in the last column). Prints tables;
+``--json`` saves them.
 
-    python benchmarks/feedforward.py [--json out.json] [--skip-lmi]
+    python benchmarks/feedforward.py [--json out.json] [--skip-lmi] [--repeat 3]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import statistics
 import time
 
-from spatial_hinf import InputError, SpatialHinfError, WaferStage, design_global_feedforward
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")  # the 2-core CI box thrashes with threaded LAPACK
+
+from spatial_hinf import (  # noqa: E402
+    InputError,
+    SpatialHinfError,
+    WaferStage,
+    design_global_feedforward,
+    hinfsyn,
+)
 
 
-def _run(model, shapes, wafer, **kw):
-    t0 = time.perf_counter()
+def _run(model, shapes, wafer, repeat: int = 1, **kw):
+    times = []
     try:
-        d = design_global_feedforward(model, shapes, wafer, **kw)
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            d = design_global_feedforward(model, shapes, wafer, **kw)
+            times.append(time.perf_counter() - t0)
         return {"gamma": d.gamma, "dc_error": d.dc_error, "status": d.status,
-                "certified": bool(d.certificate.ok), "time_s": time.perf_counter() - t0,
-                "regularisation": d.settings.get("regularisation")}
+                "certified": bool(d.certificate.ok), "time_s": statistics.median(times),
+                "regularisation": d.settings.get("regularisation"), "design": d}
     except (SpatialHinfError, InputError) as exc:
         return {"gamma": None, "status": f"{type(exc).__name__}: {str(exc)[:70]}",
                 "certified": False, "time_s": time.perf_counter() - t0}
+
+
+def _generic_lmi(plant, domain: str) -> dict:
+    """The generic output-feedback LMI on the design's own plant (no DF structure)."""
+    t0 = time.perf_counter()
+    try:
+        r = hinfsyn(plant.sys, plant.nmeas, plant.ncon, method="lmi", structure="general",
+                    domain=domain)
+        return {"gamma": r.gamma, "status": r.status, "certified": bool(r.certificate.ok),
+                "time_s": time.perf_counter() - t0}
+    except SpatialHinfError as exc:
+        return {"gamma": None, "status": f"{type(exc).__name__}: {str(exc)[:70]}",
+                "certified": False, "time_s": time.perf_counter() - t0}
+
+
+def _row(paper: bool, method: str, r: dict) -> None:
+    g = "-" if r["gamma"] is None else f"{r['gamma']:.11g}"
+    dc = "-" if r.get("dc_error") is None else f"{r['dc_error']:.2e}"
+    print(f"{'paper' if paper else 'default':<8} {method:<13} {g:>14} {dc:>10} "
+          f"{'yes' if r['certified'] else 'no':>5} {r['time_s']:>9.2f}  {r['status']}",
+          flush=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json")
     parser.add_argument("--skip-lmi", action="store_true")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per method (median time)")
     args = parser.parse_args()
     ws = WaferStage()
     model = ws.model(6).select(inputs=range(4))
@@ -43,24 +82,45 @@ def main() -> None:
         return ws.truth_shapes(xy, 9)
 
     out: dict = {"methods": [], "tau": []}
-    print(f"{'weights':<8} {'method':<8} {'gamma':>12} {'dc_error':>10} {'cert':>5} "
+    print(f"{'weights':<8} {'method':<13} {'gamma':>14} {'dc_error':>10} {'cert':>5} "
           f"{'time [s]':>9}  status")
     for paper in (False, True):
         for method in ("fast", "riccati", "lmi"):
             if method == "lmi" and args.skip_lmi:
                 continue
-            r = _run(model, shapes, ws.wafer, method=method, paper_weights=paper)
+            r = _run(model, shapes, ws.wafer, repeat=args.repeat, method=method,
+                     paper_weights=paper)
+            design = r.pop("design", None)
             r.update(method=method, paper_weights=paper)
             out["methods"].append(r)
-            g = "-" if r["gamma"] is None else f"{r['gamma']:.8g}"
-            dc = "-" if r.get("dc_error") is None else f"{r['dc_error']:.2e}"
-            print(f"{'paper' if paper else 'default':<8} {method:<8} {g:>12} {dc:>10} "
-                  f"{'yes' if r['certified'] else 'no':>5} {r['time_s']:>9.2f}  {r['status']}",
-                  flush=True)
+            _row(paper, method, r)
+            if method == "fast" and design is not None and not args.skip_lmi:
+                fast_plant = design.plant
+        if not args.skip_lmi:
+            for domain in ("discrete", "continuous"):
+                r = _generic_lmi(fast_plant, domain)
+                r.update(method=f"lmi-gen/{domain[:4]}", paper_weights=paper)
+                out["methods"].append(r)
+                _row(paper, r["method"], r)
+    if not args.skip_lmi:
+        print()
+        for paper in (False, True):
+            t = {r["method"]: r for r in out["methods"] if r["paper_weights"] == paper}
+            fast = t["fast"]["time_s"]
+            for other in ("lmi", "lmi-gen/disc", "lmi-gen/cont"):
+                o = t.get(other)
+                if o is None:
+                    continue
+                ratio = (f"{o['time_s'] / fast:.1f}x" if o["gamma"] is not None
+                         else f"(failed after {o['time_s']:.1f} s)")
+                agree = ("" if o["gamma"] is None or t["fast"]["gamma"] is None else
+                         f", gamma rel. diff {abs(o['gamma'] / t['fast']['gamma'] - 1):.1e}")
+                print(f"{'paper' if paper else 'default'}: fast vs {other}: {ratio}{agree}")
     print(f"\n{'tau':>4} {'gamma (fast)':>16} {'cert':>5} {'time [s]':>9}  status")
     prev = None
     for tau in (*range(11), 20, 50, 100):
         r = _run(model, shapes, ws.wafer, tau=tau)
+        r.pop("design", None)
         r["tau"] = tau
         # issue 6, criterion 2: no rise beyond 1e-9 relative (the tests' tolerance)
         r["non_increasing"] = None if r["gamma"] is None or prev is None else bool(

@@ -2,8 +2,11 @@
 
 Run ``python benchmarks/solvers.py [--json out.json] [--lmi-max-order 30]``.
 
-For each plant (SB10DD example, seeded random plants of order 5-60, the 10 kHz flexible
-preview plant and its 1e6-weight variant) the table gives the certified gamma (the
+For each plant (SB10DD example, seeded random plants of order 5-60, the library's wafer-stage
+preview tracking plant at 10 kHz with the paper's low-pass and with the 1e6-span default
+reference weight (issue 5, criteria 4-5; disturbance feedforward, so the LMI uses one
+Lyapunov matrix), and a general 10 kHz flexible stand-in plant with strictly proper
+measurement and its 1e6-weight variant) the table gives the certified gamma (the
 independently recomputed closed-loop norm), whether the controller was certified, the
 status and the wall time for: LMI + Clarabel, LMI + SCS, Riccati, SLICOT SB10DD (slycot)
 with a gamma bisection whose controllers are verified by ``hinf_norm`` (discrete plants),
@@ -34,6 +37,7 @@ from _fixtures_synthesis import (  # noqa: E402
     flexible_preview_plant,
     random_plant,
     sb10dd_example,
+    wafer_tracking_plant,
 )
 
 from spatial_hinf.synthesis import hinf_norm, hinfsyn, lft  # noqa: E402
@@ -129,10 +133,13 @@ def cases(orders):
         for disc in (False, True):
             P, nm, nc = random_plant(1000 + k, n=n, discrete=disc, singular=False)
             yield f"random n={n} {'disc' if disc else 'cont'}", P, nm, nc
+    for weight in ("lowpass", "1e6"):
+        G, nm, nc = wafer_tracking_plant(weight)
+        yield f"wafer tracking 10 kHz, {weight} (n={G.sys.nstates}, DF)", G.sys, nm, nc
     P, nm, nc = flexible_preview_plant("lowpass")
-    yield f"flexible 10 kHz (n={P.nstates})", P, nm, nc
+    yield f"flexible stand-in 10 kHz (n={P.nstates})", P, nm, nc
     P, nm, nc = flexible_preview_plant("1e6")
-    yield f"flexible 10 kHz, 1e6 weight (n={P.nstates})", P, nm, nc
+    yield f"flexible stand-in, 1e6 weight (n={P.nstates})", P, nm, nc
 
 
 def main(argv=None) -> int:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import control
 import numpy as np
 import pytest
@@ -173,6 +175,32 @@ def test_global_design_certified(global_design):
     assert np.max(np.abs(np.linalg.eigvals(d.K.A))) < 1
     assert d.dc_error < 1e-4
     assert d.method == "fast" and d.settings["iterations"] > 0
+
+
+@pytest.mark.parametrize("paper", [False, True], ids=["default", "paper"])
+def test_lmi_riccati_fast_agree(ws, model, truth_shapes, global_design, paper):
+    """Issue 6, criterion 1: lmi, riccati and fast agree on gamma within 1e-4, each
+    certified with K stable (measured: default 2.92441987240 / 2.92441987973 /
+    2.92441987243; paper weights 2.5433209357 / 2.5433209476 / 2.5433209357)."""
+    from spatial_hinf import design_global_feedforward
+
+    kw = {"paper_weights": True} if paper else {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the paper weights' dc_error
+        designs = {m: (global_design if m == "fast" and not paper else
+                       design_global_feedforward(model, truth_shapes, ws.wafer, method=m, **kw))
+                   for m in ("fast", "riccati", "lmi")}
+    ref = designs["fast"].gamma
+    for m, d in designs.items():
+        assert d.method == m
+        assert d.certificate.ok and d.certificate.stable
+        assert np.max(np.abs(np.linalg.eigvals(d.K.A))) < 1
+        assert d.gamma == pytest.approx(ref, rel=1e-4), m
+    assert designs["lmi"].status == "optimal"
+    if paper:
+        assert all(d.dc_error > 1e-2 for d in designs.values())
+    else:
+        assert all(d.dc_error < 1e-4 for d in designs.values())
 
 
 def test_three_feedbacks_same_gamma(ws, model, truth_shapes, global_design):

@@ -329,6 +329,7 @@ def hinfsyn(
     else:
         lmi_discrete = pt.discrete and domain == "discrete"
         base = pt.replace(D22=np.zeros_like(pt.D22)) if lmi_discrete else work
+        bases = [base]
         g0 = 1.0
         try:
             pre = riccati_continuous(work, gamma_tol=1e-2, regularisation=regularisation)
@@ -342,25 +343,44 @@ def hinfsyn(
                 a0, b0 = np.linalg.solve(ek0, pre.ak), np.linalg.solve(ek0, pre.bk)
                 scaled = _gramian_scaling(work, a0, b0, pre.ck, pre.dk)
             if scaled is not None:
-                base = scaled
+                bases.insert(0, scaled)
         except (InfeasibleError, np.linalg.LinAlgError, ValueError):
             pass  # the LMI decides feasibility itself; only the preconditioning is lost
         if not np.isfinite(g0) or g0 <= 0:
             g0 = 1.0
-        alpha = 1.0
-        if not lmi_discrete and base.n:
-            # frequency normalisation s' = s / alpha (H-inf norm unchanged): eigenvalues of
-            # order one instead of up to 2/Ts
-            alpha = max(float(np.max(np.abs(np.linalg.eigvals(base.A)))), 1e-300)
-            ra = np.sqrt(alpha)
-            base = base.replace(A=base.A / alpha, B1=base.B1 / ra, B2=base.B2 / ra,
-                                C1=base.C1 / ra, C2=base.C2 / ra)
-        try:
-            lo = lmi_continuous(_scale_z(base, g0), solver=solver_name, gamma_tol=gamma_tol,
-                                discrete=lmi_discrete, structure=structure)
-        except InfeasibleError as exc:
-            hint = infeasibility_hint(P, nmeas, ncon)
-            raise InfeasibleError(f"{exc}. {hint}".strip()) from None
+
+        def run_lmi(b: Partition):
+            alpha = 1.0
+            if not lmi_discrete and b.n:
+                # frequency normalisation s' = s / alpha (H-inf norm unchanged): eigenvalues
+                # of order one instead of up to 2/Ts
+                alpha = max(float(np.max(np.abs(np.linalg.eigvals(b.A)))), 1e-300)
+                ra = np.sqrt(alpha)
+                b = b.replace(A=b.A / alpha, B1=b.B1 / ra, B2=b.B2 / ra, C1=b.C1 / ra,
+                              C2=b.C2 / ra)
+            return lmi_continuous(_scale_z(b, g0), solver=solver_name, gamma_tol=gamma_tol,
+                                  discrete=lmi_discrete, structure=structure), alpha
+
+        # the Gramian-scaled coordinates first; the plain (diagonally balanced) ones if
+        # that fails or misses gamma_tol (measured on seeded random plants: either can be
+        # the better conditioned one); the better verified controller is kept
+        lo = alpha = None
+        err: Exception | None = None
+        for b in bases:
+            try:
+                cand = run_lmi(b)
+            except InfeasibleError as exc:
+                hint = infeasibility_hint(P, nmeas, ncon)
+                raise InfeasibleError(f"{exc}. {hint}".strip()) from None
+            except SolverError as exc:
+                err = exc
+                continue
+            if lo is None or cand[0].norm < lo.norm:
+                lo, alpha = cand
+            if lo.norm <= lo.gamma_opt * (1.0 + gamma_tol):
+                break
+        if lo is None:
+            raise err if err is not None else SolverError("LMI: no coordinates solved")
         ek = np.eye(lo.ak.shape[0])
         ra = np.sqrt(alpha)
         ak, bk, ck, dk = lo.ak * alpha, lo.bk * ra, lo.ck * ra, lo.dk

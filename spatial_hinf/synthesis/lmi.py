@@ -99,6 +99,7 @@ class LmiOutcome:
     status: str
     iterations: int
     residual: float  # min eigenvalue margin of the controller BRL (>0 is strictly feasible)
+    norm: float  # closed-loop norm of this controller on the plant it was designed for
 
 
 def _null(m: np.ndarray) -> np.ndarray:
@@ -119,11 +120,6 @@ def _spread(r: np.ndarray, s: np.ndarray) -> float:
     if np.min(ev) <= 0:
         return np.inf
     return float(np.max(ev) / np.min(ev))
-
-
-def _achieves(pt: Partition, ak, bk, ck, dk, level: float) -> bool:
-    """Whether the closed loop ``F_l(pt, K)`` is stable with norm ``<= level``."""
-    return bool(_closed_norm(pt, ak, bk, ck, dk) <= level)
 
 
 def _closed_norm(pt: Partition, ak, bk, ck, dk) -> float:
@@ -573,9 +569,10 @@ def _lmi_df(pt: Partition, di: np.ndarray, solver: str, gamma_tol: float,
             else:
                 f, lw, tv, st2 = f0, l0, eps, st1
             ak, bk, ck, dk = _df_controller(pt, di, f, lw)
-            if _achieves(pt, ak, bk, ck, dk, g1 * (1.0 + 1e-6)):
+            nrm = _closed_norm(pt, ak, bk, ck, dk)
+            if nrm <= g1 * (1.0 + 1e-6):
                 status = "optimal" if st1 == st2 == "optimal" else "optimal_inaccurate"
-                return LmiOutcome(ak, bk, ck, dk, g1, gopt, status, it, tv)
+                return LmiOutcome(ak, bk, ck, dk, g1, gopt, status, it, tv, nrm)
             last = SolverError(f"full-information controller misses gamma = {g1:.8g}")
         except (SolverError, InfeasibleError) as exc:
             last = exc
@@ -631,10 +628,11 @@ def lmi_df_discrete(pt: Partition, di: np.ndarray, *, solver: str = "CLARABEL",
             f = -np.linalg.solve(huu, b2.T @ pm @ a + d12.T @ c1)
             lw = -np.linalg.solve(huu, h[m1:, :m1])
             ak, bk, ck, dk = _df_controller(sp, di, f, lw)
-            if _achieves(sp, ak, bk, ck, dk, g1 * (1.0 + 1e-6)):
+            nrm = _closed_norm(sp, ak, bk, ck, dk)
+            if nrm <= g1 * (1.0 + 1e-6):
                 status = "optimal" if st1 == st2 == "optimal" else "optimal_inaccurate"
                 return LmiOutcome(ak, bk, su[:, None] * ck, su[:, None] * dk, g1, gopt,
-                                  status, it, 0.0)
+                                  status, it, 0.0, nrm)
             last = SolverError(f"full-information controller misses gamma = {g1:.8g}")
         except (SolverError, InfeasibleError, np.linalg.LinAlgError) as exc:
             last = exc
@@ -785,10 +783,10 @@ def lmi_continuous(
             f"controller reconstruction failed at back-offs up to 1e-2 ({last}); try "
             "solver='SCS', method='riccati' or a larger gamma_tol"
         )
-    ak, bk, ck, dk, gk, resid, st3, it3, _ = best
+    ak, bk, ck, dk, gk, resid, st3, it3, nrm = best
     bk = bk * sy[None, :]
     ck = su[:, None] * ck
     dk = su[:, None] * dk * sy[None, :]
     statuses = [st1, st2, st3]
     status = "optimal" if all(x == "optimal" for x in statuses) else "optimal_inaccurate"
-    return LmiOutcome(ak, bk, ck, dk, gk, gopt, status, it1 + it2 + it3, resid)
+    return LmiOutcome(ak, bk, ck, dk, gk, gopt, status, it1 + it2 + it3, resid, nrm)
