@@ -8,7 +8,11 @@ with Matlab's ``hinfsyn``. :func:`~spatial_hinf.synthesis.hinfsyn` solves it
 for any continuous or discrete ``control.StateSpace`` plant with two methods:
 
 * ``method="lmi"`` -- the bounded real lemma in the elimination form of
-  Gahinet & Apkarian (1994), gamma minimised directly with cvxpy;
+  Gahinet & Apkarian (1994), gamma minimised directly with cvxpy, the controller
+  from the change-of-variables LMI of Scherer, Gahinet & Chilali (1997); for
+  disturbance-feedforward plants (``y`` measures the disturbance exactly, as the
+  preview feedforward plant does) one Lyapunov matrix suffices
+  (``structure="auto"``, the default);
 * ``method="riccati"`` -- the two-Riccati gamma-iteration of Glover & Doyle
   (1988), a bisection with a bounded number of steps.
 

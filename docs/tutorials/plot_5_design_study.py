@@ -4,8 +4,9 @@ A design study: preview length and weights
 
 The global feedforward has three design knobs (paper Sec. 4.2 and 5.2):
 
-* the preview :math:`\\tau` in samples (the paper needs :math:`\\tau \\ge 2`
-  because of the relative degree of the model, and uses 5);
+* the preview :math:`\\tau` in samples (the paper uses 5; :math:`\\tau \\ge 2`,
+  the relative degree of the model, makes the problem regular, and smaller
+  :math:`\\tau` is solved as a singular, regularised problem);
 * the error weight :math:`W_e = \\mathrm{diag}(\\alpha, \\alpha, \\alpha,
   \\alpha, 1, \\ldots)` that emphasises the first modal error entries (the paper:
   :math:`\\alpha = 20`);
