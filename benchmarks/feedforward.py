@@ -4,7 +4,8 @@ On the wafer-stage benchmark's 3 + 6 mode model (truth shapes over the wafer):
 the default global design with each method (median wall time of ``--repeat`` runs), the
 literal paper weights, the generic two-Lyapunov-matrix LMI (``hinfsyn(...,
 structure="general")``, which does not exploit the disturbance-feedforward structure) in
-both LMI domains, the speed ratios, and the fast path for tau = 0..10, 20, 50, 100
+discrete time (``--generic-continuous``: also in the bilinear domain), the speed
+ratios, and the fast path for tau = 0..10, 20, 50, 100
 (issue 6, criterion 2: gamma non-increasing in tau, tau = 100 solves). Below the
 relative degree (2) of the control path the problem is singular (D12 = 0) and solved
 regularised ("converged_regularised", its eps in the last column). Prints tables;
@@ -74,6 +75,9 @@ def main() -> None:
     parser.add_argument("--json")
     parser.add_argument("--skip-lmi", action="store_true")
     parser.add_argument("--repeat", type=int, default=3, help="runs per method (median time)")
+    parser.add_argument("--generic-continuous", action="store_true",
+                        help="also the generic LMI in the bilinear continuous domain "
+                             "(measured: still running after 15 min CPU, D12 = P12(-1) ~ 1e-9)")
     args = parser.parse_args()
     ws = WaferStage()
     model = ws.model(6).select(inputs=range(4))
@@ -97,7 +101,7 @@ def main() -> None:
             if method == "fast" and design is not None and not args.skip_lmi:
                 fast_plant = design.plant
         if not args.skip_lmi:
-            for domain in ("discrete", "continuous"):
+            for domain in ("discrete", "continuous")[: 2 if args.generic_continuous else 1]:
                 r = _generic_lmi(fast_plant, domain)
                 r.update(method=f"lmi-gen/{domain[:4]}", paper_weights=paper)
                 out["methods"].append(r)

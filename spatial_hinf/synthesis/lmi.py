@@ -729,15 +729,20 @@ def lmi_continuous(
         # continuous: centred change-of-variables LMI at gopt (1 + delta), explicit
         # controller, accepted once its closed loop verifiably achieves the level;
         # delta grows geometrically (the solver's gopt may be slightly optimistic)
+        # the achieved norm is not monotone in delta, so the scan goes on for up to two
+        # more levels after the first verified controller unless that one is good
         delta = 0.5 * gamma_tol
-        while best is None and delta <= 2e-2:
+        found = 0
+        while (best is None or best[8] > good) and delta <= 2e-2 and found < 3:
             g1 = gopt * (1.0 + delta)
             try:
                 ak, bk, ck, dk, tv, st3, i3 = _cov_controller(pt, solver, g1, rs_bound)
                 it2 += i3
                 nrm = _closed_norm(pt, ak, bk, ck, dk)
                 if nrm <= g1 * (1.0 + 1e-6):
-                    best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
+                    found += 1
+                    if best is None or nrm < best[8]:
+                        best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
                 else:
                     last = SolverError(f"reconstructed controller misses gamma = {g1:.8g}")
             except (SolverError, InfeasibleError) as exc:
