@@ -47,6 +47,7 @@ from .plant import (
 from .synthesis import hinf_norm, hinfsyn
 from .synthesis._common import bilinear_c2d, make_ss, spectral_bound, ss_data
 from .synthesis.result import Certificate
+from .synthesis.riccati import WarmNorm, verified_level_search
 
 __all__ = [
     "FeedforwardDesign",
@@ -303,8 +304,8 @@ class _FullInformation:
             return None
         return self._controller(-Dinv @ self.C1, -Dinv @ self.D11, Az)
 
-    def test(self, g: float) -> control.StateSpace | None:
-        """The central FI controller at level ``g``, or ``None`` if ``g`` is infeasible."""
+    def _gains(self, g: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """FI Riccati test at level ``g``: ``(Kx, Kw, A + B2 Kx)`` (balanced, whitened), or None."""
         nw, nu = self.nw, self.nu
         R = self.Db.T @ self.Db - np.diag(np.r_[np.full(nw, g * g), np.full(nu, -self.eps ** 2)])
         try:
@@ -331,7 +332,25 @@ class _FullInformation:
         if _spectral_radius(a) >= 1.0:
             self.why.append("closed loop unstable")
             return None
-        return self._controller(Kx, Kw, a)
+        return Kx, Kw, a
+
+    def test(self, g: float) -> control.StateSpace | None:
+        """The central FI controller at level ``g``, or ``None`` if ``g`` is infeasible."""
+        k = self._gains(g)
+        return None if k is None else self._controller(*k)
+
+    def _ranking_norm(self, Kx: np.ndarray, Kw: np.ndarray, a: np.ndarray,
+                   norm: WarmNorm) -> float:
+        """Norm of the loop through the controller's plant copy, on the true plant.
+
+        With ``y = w`` and ``P22 = 0`` the copy's error states are uncontrollable and the
+        loop is ``(A + B2 Kx, B1 + B2 Kw, C1 + D12 Kx, D11 + D12 Kw)`` exactly (here in
+        the balanced, whitened coordinates; the norm does not depend on them). Without
+        the ``eps u`` output of a regularised problem. No python-control objects: this
+        ranks the levels of the search, :meth:`achieved` recomputes the returned one.
+        """
+        return norm(a, self.B1 + self.B2 @ Kw, self.C1 + self.D12 @ Kx,
+                    self.D11 + self.D12 @ Kw)
 
     def achieved(self, Q: control.StateSpace) -> float:
         """Norm of the loop through Q's plant copy, reduced exactly (P22 = 0, y = w)."""
@@ -347,7 +366,7 @@ class _FullInformation:
 
     def solve(self, gamma_tol: float = 1e-7,
               max_steps: int = 80) -> tuple[control.StateSpace, float, float, int]:
-        """The best verified controller: exact inversion, or the gamma bisection.
+        """The best verified controller: exact inversion, or the verified gamma search.
 
         Returns ``(Q, achieved, lower, steps)``: ``achieved`` is the recomputed norm
         of the returned controller on the true plant, ``lower`` the largest level
@@ -374,12 +393,12 @@ class _FullInformation:
         if Q is not None:
             return Q, 0.0, 0.0, 1
         if self.delay == 0:
-            return self._bisect(gamma_tol, max_steps)
+            return self._search(gamma_tol, max_steps)
         best, steps, worse = None, 0, 0
         for eps in self.EPS:
             self.eps = eps
             try:
-                res = self._bisect(gamma_tol, max_steps)
+                res = self._search(gamma_tol, max_steps)
             except SolverError:
                 res = None
             if res is not None:
@@ -398,63 +417,45 @@ class _FullInformation:
         self.eps = best[4]
         return best[0], best[1], best[2], steps
 
-    def _bisect(self, gamma_tol: float,
+    #: Relative offsets below the final bracket tried when the best controller came
+    #: from an accepted level (:func:`~spatial_hinf.synthesis.riccati.verified_level_search`).
+    POLISH = (1e-6, 1e-5, 1e-4, 1e-3)
+
+    def _search(self, gamma_tol: float,
                 max_steps: int) -> tuple[control.StateSpace, float, float, int]:
-        """Bisection on the Riccati test, then the best verified controller near the edge."""
-        # A level counts as feasible only when verified: the Riccati test passes AND
-        # the central controller it yields achieves the level (recomputed norm). Near
-        # and below the optimum the symplectic pencil is nearly degenerate and the
-        # algebraic test alone accepts levels far below the optimum (measured: 1.69
-        # passed for an optimum of 2.94, its controller achieving 3.20) -- DESIGN.md
-        # section 7, trap 7.
-        cands: list[tuple[float, control.StateSpace]] = []
+        """Verified level search on the Riccati test; the best verified controller.
 
-        def feasible(g: float) -> bool:
-            Qg = self.test(g)
-            if Qg is None:
-                return False
-            nrm = self.achieved(Qg)
-            if np.isfinite(nrm):
-                cands.append((nrm, Qg))
-            return nrm <= g * (1.0 + 1e-9)
+        A level counts as feasible only when verified: the Riccati test passes AND the
+        central controller it yields achieves the level (recomputed norm). Near and
+        below the optimum the symplectic pencil is nearly degenerate and the algebraic
+        test alone accepts levels far below the optimum (measured: 1.69 passed for an
+        optimum of 2.94, its controller achieving 3.20) -- DESIGN.md section 7, trap 7.
+        Just below the optimum, where the test still passes, the central controller's
+        norm is closest to it (measured on the wafer-stage plant: ``+8 d^2`` relative
+        at ``(1 - d)`` times the optimum, against ``+0.36 d`` at ``(1 + d)``), so the
+        search keeps the smallest norm of every controller it built and, if that came
+        from an accepted level, also tries levels just below the final bracket
+        (:attr:`POLISH`; this replaces a 32-level golden-section scan of the edge).
+        The levels are chosen by a safeguarded root search on the achieved norms
+        (:func:`~spatial_hinf.synthesis.riccati.verified_level_search`).
+        """
+        warm = WarmNorm()
 
-        hi = 2.0 * _p11_scale(self.P) + 1e-300  # u = 0 is admissible: ||P11|| is feasible
-        lo = max(self.g_min, hi * 1e-9)
-        steps = 1
-        while not feasible(hi) and steps < 8:
-            hi *= 4.0
-            steps += 1
-        if not cands:
+        def evaluate(g: float):
+            k = self._gains(g)
+            return None if k is None else (self._ranking_norm(*k, warm), k)
+
+        g0 = 2.0 * _p11_scale(self.P, 64) + 1e-300  # u = 0 is admissible: ||P11|| is feasible
+        res = verified_level_search(evaluate, g0, gamma_tol=gamma_tol, max_steps=max_steps,
+                                    max_grow=8, polish=self.POLISH)
+        if res is None:
             raise SolverError("fast: no gamma level passed the full-information Riccati test "
                               f"(last: {self.why[-1] if self.why else '?'}); try method='lmi'")
-        # every verified controller tightens hi to its achieved norm
-        hi = min(hi, min(c[0] for c in cands))
-        while hi / lo > 1.0 + gamma_tol and steps < max_steps:
-            g = np.sqrt(lo * hi)
-            steps += 1
-            if feasible(g):
-                hi = min(g, min(c[0] for c in cands))
-            else:
-                lo = g
-        # The test is least reliable right at the edge (a false rejection there leaves
-        # lo above the optimum): minimise the verified norm of the central controller
-        # over levels just around the bracket as well, and keep the best.
-        a_, b_ = np.log(lo * 0.999), np.log(hi * 1.001)
-        phi = (np.sqrt(5.0) - 1.0) / 2.0
-        for _ in range(16):
-            c_, d_ = b_ - phi * (b_ - a_), a_ + phi * (b_ - a_)
-            vals = []
-            for g in (np.exp(c_), np.exp(d_)):
-                n0 = len(cands)
-                feasible(g)
-                vals.append(cands[-1][0] if len(cands) > n0 else np.inf)
-            steps += 2
-            if vals[0] <= vals[1]:
-                b_ = d_
-            else:
-                a_ = c_
-        nrm, best_q = min(cands, key=lambda t: t[0])
-        return best_q, nrm, lo, steps
+        _, k, lo, steps = res
+        lo = max(self.g_min, g0 * 1e-9) if lo is None else lo
+        Q = self._controller(*k)
+        # recomputed by hinf_norm in the plant's coordinates, as the certificate does
+        return Q, self.achieved(Q), lo, steps
 
 
 # ----------------------------------------------------------------- the design
@@ -693,13 +694,23 @@ def _loop_norm(plant: GeneralizedPlant, Q: control.StateSpace,
     return hinf_norm(cl)
 
 
-def _p11_scale(plant: GeneralizedPlant) -> float:
-    """Peak gain of ``P11`` on a frequency grid (the open-loop, ``u = 0`` norm)."""
+def _p11_scale(plant: GeneralizedPlant, npts: int = 400) -> float:
+    """Peak gain of ``P11`` on a frequency grid (the open-loop, ``u = 0`` norm).
+
+    ``npts`` frequencies ``pi t^2``, ``t`` uniform in ``[0, 1]``, evaluated by one batched
+    solve (``npts = 400``: 8-11 ms for the 33-state plant, 20 ms through python-control).
+    """
     S = plant.sys
     nw, nz = plant.n_w, plant.n_z
-    p11 = make_ss(S.A, S.B[:, :nw], S.C[:nz], S.D[:nz, :nw], S.dt)
-    w = np.exp(1j * np.pi * np.linspace(0.0, 1.0, 400) ** 2)
-    return float(max(np.linalg.norm(p11(z), 2) for z in w))
+    A, B, C, D = ss_data(S)
+    z = np.exp(1j * np.pi * np.linspace(0.0, 1.0, npts) ** 2)
+    if A.shape[0] == 0:
+        return float(np.linalg.norm(D[:nz, :nw], 2))
+    n = A.shape[0]
+    res = np.linalg.solve(z[:, None, None] * np.eye(n) - A,
+                          np.broadcast_to(B[:, :nw].astype(complex), (npts, n, nw)))
+    g = C[:nz] @ res + D[:nz, :nw]
+    return float(np.linalg.norm(g, 2, axis=(1, 2)).max())
 
 
 def _certify(plant: GeneralizedPlant, Q: control.StateSpace, M: control.StateSpace,

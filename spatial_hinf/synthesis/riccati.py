@@ -430,6 +430,295 @@ def _finish(sol, nz: _Normalised, gamma: float, glow, iters: int, regularised: b
     return RiccatiOutcome(ek, ak, bk, ck, dk, gamma, glow, iters, regularised, x, y)
 
 
+
+# ------------------------------------------------------------ warm-started norm
+class WarmNorm:
+    """H-infinity norm of discrete systems met in sequence, warm-started at the last peak.
+
+    The algorithm of :func:`~spatial_hinf.synthesis.norms.hinf_norm` (exact bilinear map,
+    Bruinsma-Steinbuch level-set iteration, singular values evaluated on the discrete
+    realisation) except for the initial lower bound: :func:`hinf_norm` evaluates every
+    pole frequency first (about 50 frequency responses for 33 states, half its time),
+    here only DC, Nyquist and the peak frequency of the previous call -- the central
+    controllers of nearby gamma levels peak at nearly the same frequency. The level-set
+    iteration finds every crossing of its level whatever the start, so the value is the
+    norm all the same (to ``2 rtol``); the local polish of :func:`hinf_norm` is left out.
+    For ranking gamma levels only: the returned controller's norm is recomputed by
+    :func:`hinf_norm` and certified by the drivers.
+
+    Parameters
+    ----------
+    rtol : float
+        Relative accuracy, as in :func:`hinf_norm`.
+    """
+
+    def __init__(self, rtol: float = 1e-9) -> None:
+        self.rtol = rtol
+        self.peak: float | None = None  # bilinear frequency of the last peak
+
+    def __call__(self, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> float:
+        """``||D + C (zI - A)^{-1} B||_inf``; ``inf`` unless ``A`` is Schur stable."""
+        from ._common import bilinear_d2c
+        from .norms import _MAX_ITER, _balance, _discrete_sigma, _imag_axis_freqs
+
+        n = a.shape[0]
+        if n and np.max(np.abs(np.linalg.eigvals(a))) >= 1.0:
+            return np.inf
+        dn = float(np.linalg.norm(d, 2)) if d.size else 0.0
+        if n == 0 or b.size == 0 or c.size == 0:
+            return dn
+        a, b, c = _balance(a, b, c)
+        sig = _discrete_sigma(a, b, c, d)
+        ac, bc, cc, dc = bilinear_d2c(a, b, c, d)
+        cand = [0.0]
+        if self.peak is not None and np.isfinite(self.peak):
+            cand.append(self.peak)
+        else:
+            poles = np.linalg.eigvals(ac)
+            cand += list(np.abs(poles.imag[poles.imag > 0])) + list(np.abs(poles))
+        best, wbest = sig(np.inf), np.inf
+        for w in cand:
+            v = sig(w)
+            if v > best:
+                best, wbest = v, w
+        if best == 0.0:
+            return 0.0
+        for _ in range(_MAX_ITER):
+            ws = np.sort(_imag_axis_freqs(ac, bc, cc, dc, (1.0 + 2.0 * self.rtol) * best))
+            if ws.size == 0:
+                break
+            improved = False
+            for wm in (ws if ws.size == 1 else 0.5 * (ws[:-1] + ws[1:])):
+                v = sig(wm)
+                if v > best:
+                    best, wbest, improved = v, wm, True
+            if not improved:
+                break
+        # parabolic refinement of the peak (a lower bound can only rise): within 1e-13 of
+        # hinf_norm's bounded-minimiser polish on the wafer-stage loops, at 6 evaluations
+        for h in (1e-3, 1e-5):
+            if not (np.isfinite(wbest) and wbest > 0):
+                break
+            lo_, hi_ = sig(wbest * (1.0 - h)), sig(wbest * (1.0 + h))
+            curv = lo_ - 2.0 * best + hi_
+            if curv < 0:
+                w = wbest * (1.0 + h * 0.5 * (lo_ - hi_) / curv)
+                v = sig(w)
+                for vv, ww in ((v, w), (lo_, wbest * (1.0 - h)), (hi_, wbest * (1.0 + h))):
+                    if vv > best:
+                        best, wbest = vv, ww
+        self.peak = wbest
+        return best * (1.0 + 2.0 * self.rtol)
+
+
+# ------------------------------------------------------------ verified level search
+class _Converged(Exception):
+    """Raised inside the root finder once the verified bracket is narrow enough."""
+
+
+def verified_level_search(evaluate, g0: float, *, gamma_tol: float, max_steps: int,
+                          max_grow: int = 12, polish: tuple[float, ...] = ()):
+    """Smallest verified H-infinity level by a safeguarded root search on achieved norms.
+
+    A level ``g`` is *accepted* when the controller built at ``g`` achieves it,
+    ``nrm(g) <= g (1 + 1e-9)``, with ``nrm`` its recomputed closed-loop norm (DESIGN.md
+    section 7, trap 7: the algebraic Riccati tests alone can accept levels far below the
+    optimum). Every controller with a finite norm, accepted or not, is a candidate, and
+    ``U`` is the smallest norm seen: an upper bound on the optimum. ``lo`` is the largest
+    rejected level below ``U`` (a rejection at or above ``U`` is a false one and is
+    ignored); the search stops when ``U <= lo (1 + gamma_tol)``.
+
+    The levels are not bisected blindly (a geometric bisection needs
+    ``log2(log(hi / lo) / gamma_tol)`` of them, 16 for the wafer-stage plant at 1e-4):
+
+    * bracket: from the first accepted level, the level equal to its achieved norm (above
+      the optimum, hence accepted in theory), then below the fixed point ``g = nrm(g)``
+      of the secant through the two lowest accepted ``(g, nrm(g))``, by its distance to
+      the lowest one (the secant overestimates: ``nrm`` curves down towards the optimum);
+    * when the best norm came from a *rejected* level -- below the optimum, where the
+      algebraic test still passes and the controller's norm is closest to the optimum
+      (wafer-stage plant: ``+0.8..8 d^2`` relative at ``(1 - d)`` times it, against
+      ``+0.36 d`` at ``(1 + d)``) -- the next level is just below ``U`` after a
+      rejection and below the secant's fixed point after an acceptance;
+    * otherwise Brent's method (:func:`scipy.optimize.brentq`) on
+      ``f(u) = log(U / (g (1 + 1e-9)))``, ``u = log g``, which is ``<= 0`` at accepted
+      levels and ``> 0`` at rejected ones below ``U`` (its sign change is the optimum);
+    * safeguards: a bisection of ``[lo, U]`` whenever the bracket did not halve in two
+      levels, or the root finder stops without converging.
+
+    Measured (wafer-stage tracking plant, both weights): 6 levels for ``gamma_tol =
+    1e-4`` (was 16), 8-10 for 1e-7 (was 58-60 with a golden-section scan of the edge);
+    on 30 seeded random discrete plants 6-27 levels, 12 on average (bisection: 13-19).
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(g) -> (nrm, controller)`` or ``None`` (level rejected by the algebraic
+        test, no controller). ``nrm`` is ``inf`` for a non-stabilising controller.
+    g0 : float
+        First level tried; multiplied by 4 (at most ``max_grow`` times) until accepted.
+    gamma_tol : float
+        Relative width of the final verified bracket.
+    max_steps : int
+        Bound on the number of evaluations.
+    max_grow : int
+        Bound on the upward search for a first accepted level.
+    polish : tuple of float
+        Relative offsets ``d``: when the best controller comes from an accepted level,
+        the levels ``lo (1 - d)`` are evaluated in turn until one yields a controller
+        (below the optimum the central controller can be closer to it than any accepted
+        one; an accepted level there also exposes a false rejection at ``lo``, and the
+        search resumes).
+
+    Returns
+    -------
+    tuple or None
+        ``(nrm, controller, lo, steps)`` for the best candidate (``lo`` is ``None`` if no
+        level was rejected below it), or ``None`` if no level was accepted.
+    """
+    from scipy.optimize import brentq
+
+    cache: dict[float, tuple[bool, float]] = {}
+    levels: dict[float, float] = {}  # log level -> level (brentq's ends map back exactly)
+    rejected: list[float] = []
+    accepted: list[float] = []
+    hist: list[float] = []
+    best: list = [np.inf, None, False]  # norm, controller, from an accepted level
+    steps = 0
+
+    def run(g: float) -> bool:
+        nonlocal steps
+        if g in cache:
+            return cache[g][0]
+        steps += 1
+        try:
+            out = evaluate(g)
+        except (np.linalg.LinAlgError, ValueError):
+            out = None
+        nrm = np.inf
+        if out is not None and np.isfinite(out[0]):
+            nrm = float(out[0])
+        ok = bool(nrm <= g * (1.0 + 1e-9))
+        if nrm < best[0]:
+            best[:] = [nrm, out[1], ok]
+        cache[g] = (ok, nrm)
+        hist.append(g)
+        levels[float(np.log(g))] = g
+        (accepted if ok else rejected).append(g)
+        return ok
+
+    def lower() -> float | None:
+        below = [g for g in rejected if g < best[0]]
+        return max(below) if below else None
+
+    def done() -> bool:
+        lo = lower()
+        return lo is not None and best[0] <= lo * (1.0 + gamma_tol)
+
+    def f(u: float) -> float:
+        g = levels.get(u, float(np.exp(u)))
+        run(g)
+        if done():
+            raise _Converged
+        return float(np.log(best[0] / (g * (1.0 + 1e-9))))
+
+    def secant() -> float | None:
+        """Fixed point ``g = nrm(g)`` of the line through the two lowest accepted levels."""
+        if len(accepted) < 2:
+            return None
+        g1, g2 = sorted(accepted)[:2]
+        n1, n2 = cache[g1][1], cache[g2][1]
+        sl = (n2 - n1) / (g2 - g1)
+        if not -0.5 <= sl <= 0.9:
+            return None
+        ge = (n1 - sl * g1) / (1.0 - sl)
+        return ge if 0.0 < ge < g1 else None
+
+    g = float(g0)
+    for _ in range(max_grow):
+        if run(g):
+            break
+        g *= 4.0
+    if not accepted:
+        return None
+    polished = False
+    for _ in range(4 * max_steps):  # every pass evaluates at least one new level
+        # bracket: an accepted level above and a rejected one below the best norm
+        fac = 0.9
+        while lower() is None and steps < max_steps:
+            top, ub = min(accepted), best[0]
+            ge = secant()
+            c = None
+            if ge is not None:
+                # below the fixed point of the secant, by its distance to the lowest
+                # accepted level (the secant overestimates: the norm curves down)
+                c = max(ge - (top - ge), 0.25 * ub)
+            elif top > (1.0 + 1e-3) * ub:
+                c = ub  # the best norm is above the optimum: a close accepted level
+            if c is None or c in cache or c >= ub * (1.0 + 1e-3):
+                # step below the best norm, by the last relative improvement squared
+                # (within [0.25, fac]; fac shrinks while levels keep being accepted)
+                c = ub * max(0.25, min((ub / top) ** 2, fac))
+                fac = max(0.25, fac * fac)
+            run(c)
+        if done() or steps >= max_steps:
+            if steps >= max_steps or polished or not polish or not best[2]:
+                break
+            polished = True
+            lo = lower()
+            if lo is None:
+                break
+            for d in polish:
+                if steps >= max_steps:
+                    break
+                run(lo * (1.0 - d))
+                if np.isfinite(cache[lo * (1.0 - d)][1]):
+                    break
+            continue
+        lo = lower()
+        if not best[2]:
+            widths: list[float] = []
+            while not done() and steps < max_steps and lower() is not None:
+                lo, ub = lower(), best[0]
+                widths.append(float(np.log(ub / lo)))
+                ok_last, n_last = cache[hist[-1]]
+                ge = secant()
+                if len(widths) >= 3 and widths[-1] > 0.5 * widths[-3]:
+                    c = float(np.sqrt(lo * ub))  # slow progress: bisect
+                elif ok_last and ge is not None:
+                    # accepted: below the secant's fixed point by its distance to the
+                    # lowest accepted level (the secant overestimates, the norm curving)
+                    c = ge - (min(accepted) - ge)
+                    if c <= lo:
+                        c = lo * (ub / lo) ** 0.25
+                elif not ok_last and n_last == ub:
+                    # rejected, but its controller has the best norm (below the optimum,
+                    # where the algebraic test still passes): the optimum is just below U
+                    c = ub / (1.0 + 0.25 * gamma_tol)
+                elif not ok_last and ge is not None and lo < ge < ub:
+                    c = ge * (1.0 + 0.25 * gamma_tol)  # rejected: just above the estimate
+                else:
+                    c = float(np.sqrt(lo * ub))
+                if not lo * (1.0 + 0.125 * gamma_tol) < c < ub or c in cache:
+                    c = float(np.sqrt(lo * ub))
+                run(c)
+            continue
+        try:
+            brentq(f, float(np.log(lo)), float(np.log(min(accepted))),
+                   xtol=0.25 * float(np.log1p(gamma_tol)), rtol=4.0 * np.finfo(float).eps,
+                   maxiter=max(1, max_steps - steps), full_output=True, disp=False)
+        except _Converged:
+            continue
+        except ValueError:  # no sign change left (stale values): bisect instead
+            pass
+        # safeguard: bisection of [lo, U] (each step halves it in log scale)
+        while not done() and steps < max_steps and lower() is not None:
+            run(float(np.sqrt(lower() * best[0])))
+    if best[1] is None:
+        return None
+    return best[0], best[1], lower(), steps
+
+
 # ------------------------------------------------------------------ discrete time
 @dataclass(frozen=True)
 class DiscreteOutcome:
@@ -440,21 +729,51 @@ class DiscreteOutcome:
     ck: np.ndarray
     dk: np.ndarray
     gamma: float  # recomputed closed-loop norm of this controller
-    gamma_lower: float | None  # largest level rejected (not a certified bound)
+    gamma_lower: float | None  # largest level rejected below gamma (not a certified bound)
     iterations: int
 
 
-def _fi_gains(a, b1, b2, c1, d11, d12, g: float):
+def _fi_gains(a, b1, b2, c1, d11, d12, g: float, balance: bool = True):
     """Discrete full-information test at level ``g`` (Green & Limebeer 1995, ch. 11).
 
     Stabilising ``X >= 0`` of ``X = A'XA + C1'C1 - (A'XB + C1'D)(R + B'XB)^{-1}(..)'``,
     ``B = [B1 B2]``, ``D = [D11 D12]``, ``R = D'D - diag(g^2 I, 0)``, with ``H_uu > 0`` and
     ``H_ww - H_wu H_uu^{-1} H_uw < 0`` (``H = R + B'XB``). Returns ``(X, H, F)`` with the
     joint worst-case/optimal gain ``[w; u] = F x`` or ``None``.
+
+    With ``balance`` (default) the Riccati equation is solved, and ``X`` tested for
+    definiteness, for whitened controls (``u = Tu u'``, ``D12 Tu`` orthonormal columns,
+    when ``D12`` has full column rank) in the state scaling of
+    :func:`spatial_hinf.feedforward._balance_system` (SLICOT TB01ID on
+    ``[[A, B], [C1, 0]]``); ``X``, ``H`` and ``F`` are returned for the caller's
+    coordinates. Without it the wafer-stage tracking plant in the driver's coordinates
+    (``sigma(D12) ~ 1e-9``, ``||B|| ~ 2.7e3``) gave ``X`` eigenvalues of ``-8e-5`` (of
+    ``||X|| = 14``) at 1.01 and 3 times the optimum, and a unit-circle pencil at 1.001
+    times it: rejected levels above the optimum. Callers that prepared the plant so pass
+    ``balance=False``.
     """
-    from ..feedforward import _dare  # robust ordered-QZ DARE (complex-Schur fallback)
+    from ..feedforward import _balance_system, _dare  # TB01ID scaling; robust ordered-QZ DARE
 
     m1 = b1.shape[1]
+    if balance and a.shape[0]:
+        m2 = b2.shape[1]
+        tu = np.eye(m2)
+        if m2:
+            _, s12, v12t = np.linalg.svd(d12, full_matrices=False)
+            if s12.size == m2 and s12[-1] > 1e-14 * max(s12[0], 1e-300):
+                tu = v12t.T / s12
+        b2w, d12w = b2 @ tu, d12 @ tu
+        sc = _balance_system(a, np.hstack([b1, b2w]), c1)
+        sol = _fi_gains(a * sc[None, :] / sc[:, None], b1 / sc[:, None], b2w / sc[:, None],
+                        c1 * sc[None, :], d11, d12w, g, balance=False)
+        if sol is None:
+            return None
+        x, h, f = sol
+        # x = diag(sc) x~, u = Tu u': X = diag(sc)^-1 X~ diag(sc)^-1, F = T F~ diag(sc)^-1,
+        # H = T^-T H~ T^-1 with T = diag(I, Tu)
+        t = sla.block_diag(np.eye(m1), tu)
+        ti = np.linalg.inv(t)
+        return (x / sc[:, None] / sc[None, :], ti.T @ h @ ti, t @ (f / sc[None, :]))
     bb = np.hstack([b1, b2])
     db = np.hstack([d11, d12])
     r = db.T @ db
@@ -559,7 +878,7 @@ def _discrete_controller(pt: Partition, g: float):
     m1, m2, p1, p2 = pt.dims
     a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2
     d11, d12, d21 = pt.D11, pt.D12, pt.D21
-    fi = _fi_gains(a, b1, b2, c1, d11, d12, g)
+    fi = _fi_gains(a, b1, b2, c1, d11, d12, g, balance=False)  # riccati_discrete balances pt
     if fi is None:
         return None
     _, h, f = fi
@@ -580,7 +899,7 @@ def _discrete_controller(pt: Partition, g: float):
         lgain, mgain = df
     else:
         # full-control problem = transpose of a full-information problem at level one
-        fc = _fi_gains(ao.T, cr.T, cy.T, bs.T, drs.T, dys.T, 1.0)
+        fc = _fi_gains(ao.T, cr.T, cy.T, bs.T, drs.T, dys.T, 1.0, balance=False)
         if fc is None:
             return None
         # transposed FI: "w" has m2 entries (rows of Cr), "u" has p2 (rows of Cy); its
@@ -606,14 +925,46 @@ def riccati_discrete(pt: Partition, *, gamma_tol: float = 1e-4,
     (regular in discrete time), no bilinear map and no regularisation. A level counts as
     feasible only when its central controller verifiably achieves it (closed loop stable,
     recomputed ``hinf_norm`` <= level): near the optimum the algebraic tests accept levels
-    far below it (DESIGN trap 7). Geometric bisection, bounded steps; every verified
-    controller tightens the upper end to its achieved norm.
+    far below it (DESIGN trap 7). The levels are chosen by
+    :func:`verified_level_search` (a safeguarded root search on the achieved norms, a few
+    levels instead of a bisection's ~16), bounded by ``max_steps``.
+
+    The states are scaled like SLICOT TB01ID (:func:`spatial_hinf.feedforward.
+    _balance_system`, ``[[A, B], [C, 0]]`` with ``B = [B1 B2]``, ``C = [C1; C2]``) after
+    ``u`` and ``y`` are whitened. :func:`balance_states` balances the bordered matrix as a
+    whole and left ``||B|| ~ 2.7e3`` on the wafer-stage tracking plant, where the FI
+    Riccati solution then carried ``-8e-5`` eigenvalues (of ``||X|| = 14``) at 1.01 and 3
+    times the optimum: false rejections above the optimum, which can end a search there.
+
+    In the disturbance-feedforward case (the closed-form gains of :func:`_df_gains`) the
+    controller is a copy of the plant driven by ``w = D21^{-1} (y - C2 x^)``; the
+    estimation error ``x - x^`` is then uncontrollable from ``w``, with the stable
+    dynamics ``A - B1 D21^{-1} C2``, and the closed-loop norm is computed exactly on the
+    ``n``-state reduction (after checking the copy structure on the matrices, to
+    rounding); otherwise on the ``2 n``-state closed loop. The levels are ranked with
+    :class:`WarmNorm`; the returned controller's norm is recomputed by
+    :func:`~spatial_hinf.synthesis.norms.hinf_norm` (and certified by the driver).
+
+    Parameters
+    ----------
+    pt : Partition
+        Discrete plant with ``D22 = 0``.
+    gamma_tol : float
+        Relative width of the final verified bracket ``[gamma_lower, gamma]``.
+    max_steps : int
+        Bound on the number of gamma levels.
+
+    Returns
+    -------
+    DiscreteOutcome
+        Controller in the coordinates of ``pt`` (``u = K y``) with its recomputed norm.
 
     Raises
     ------
     InfeasibleError
         If no level is verified within the bounded search.
     """
+    from ..feedforward import _balance_system
     from ._common import make_ss
     from .norms import hinf_norm
 
@@ -630,66 +981,59 @@ def riccati_discrete(pt: Partition, *, gamma_tol: float = 1e-4,
     ty = (u21 / s21).T
     pt = balance_states(pt.replace(B2=pt.B2 @ tu, D12=pt.D12 @ tu, C2=ty @ pt.C2,
                                    D21=ty @ pt.D21))
-    cands: list[tuple[float, tuple]] = []
-    steps = 0
+    if n:
+        sc = _balance_system(pt.A, np.hstack([pt.B1, pt.B2]), np.vstack([pt.C1, pt.C2]))
+        pt = pt.replace(A=pt.A * sc[None, :] / sc[:, None], B1=pt.B1 / sc[:, None],
+                        B2=pt.B2 / sc[:, None], C1=pt.C1 * sc[None, :],
+                        C2=pt.C2 * sc[None, :])
+    a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2
+    d11, d12, d21 = pt.D11, pt.D12, pt.D21
+    # disturbance feedforward: the controller's error dynamics A - B1 D21^{-1} C2 (stable)
+    df = None
+    if n and p2 == m1 and np.linalg.cond(d21) <= 1e8:
+        bf = np.linalg.solve(d21.T, b1.T).T  # B1 D21^{-1}
+        af = a - bf @ c2
+        if np.max(np.abs(np.linalg.eigvals(af))) < 1.0:
+            df = (af, bf)
 
-    def achieved(k) -> float:
+    def loop(k):
+        """Closed loop of ``k``: the exact ``n``-state DF reduction if it applies."""
         ak, bk, ck, dk = k
-        acl = np.block([[pt.A + pt.B2 @ dk @ pt.C2, pt.B2 @ ck], [bk @ pt.C2, ak]])
-        if n and np.max(np.abs(np.linalg.eigvals(acl))) >= 1.0:
-            return np.inf
-        bcl = np.vstack([pt.B1 + pt.B2 @ dk @ pt.D21, bk @ pt.D21])
-        ccl = np.hstack([pt.C1 + pt.D12 @ dk @ pt.C2, pt.D12 @ ck])
-        dcl = pt.D11 + pt.D12 @ dk @ pt.D21
-        return hinf_norm(make_ss(acl, bcl, ccl, dcl, pt.dt))
+        if df is not None:
+            af, bf = df
+            ra = np.linalg.norm(ak - af - b2 @ ck) / max(
+                np.linalg.norm(af) + np.linalg.norm(b2 @ ck), 1e-300)
+            rb = np.linalg.norm(bk - bf - b2 @ dk) / max(
+                np.linalg.norm(bf) + np.linalg.norm(b2 @ dk), 1e-300)
+            if max(ra, rb) < 1e-10:
+                return (a + b2 @ ck + b2 @ dk @ c2, b1 + b2 @ dk @ d21,
+                        c1 + d12 @ ck + d12 @ dk @ c2, d11 + d12 @ dk @ d21)
+        return (np.block([[a + b2 @ dk @ c2, b2 @ ck], [bk @ c2, ak]]),
+                np.vstack([b1 + b2 @ dk @ d21, bk @ d21]),
+                np.hstack([c1 + d12 @ dk @ c2, d12 @ ck]), d11 + d12 @ dk @ d21)
 
-    def feasible(g: float) -> bool:
-        nonlocal steps
-        steps += 1
-        try:
-            k = _discrete_controller(pt, g)
-        except (np.linalg.LinAlgError, ValueError):
-            k = None
+    warm = WarmNorm()
+
+    def evaluate(g: float):
+        k = _discrete_controller(pt, g)
         if k is None or not all(np.all(np.isfinite(m)) for m in k):
-            return False
-        nrm = achieved(k)
-        if not np.isfinite(nrm):
-            return False
-        cands.append((nrm, k))
-        return nrm <= g * (1.0 + 1e-9)
+            return None
+        return warm(*loop(k)), k
 
     scale = max(
         1e-300,
-        float(np.linalg.norm(np.hstack([pt.C1, pt.D11, pt.D12]), 2)),
-        float(np.linalg.norm(np.vstack([pt.B1, pt.D11, pt.D21]), 2)),
+        float(np.linalg.norm(np.hstack([c1, d11, d12]), 2)),
+        float(np.linalg.norm(np.vstack([b1, d11, d21]), 2)),
     )
-    hi = max(scale, 1e-300)
-    for _ in range(12):
-        if feasible(hi):
-            break
-        hi *= 4.0
-    if not cands:
+    res = verified_level_search(evaluate, scale, gamma_tol=gamma_tol, max_steps=max_steps)
+    if res is None:
         raise InfeasibleError(
-            f"discrete Riccati iteration verified no gamma level up to {hi:.3g}")
-    hi = min(hi, min(c[0] for c in cands))
-    # downward bracket: levels quartered until one is rejected
-    lo = None
-    g = hi
-    for _ in range(30):
-        g /= 4.0
-        if feasible(g):
-            hi = min(g, min(c[0] for c in cands))
-        else:
-            lo = g
-            break
-    if lo is None:
-        lo = g
-    while hi / lo > 1.0 + gamma_tol and steps < max_steps:
-        g = np.sqrt(lo * hi)
-        if feasible(g):
-            hi = min(g, min(c[0] for c in cands))
-        else:
-            lo = g
-    nrm, best = min(cands, key=lambda t: t[0])
+            f"discrete Riccati iteration verified no gamma level up to {scale * 4.0 ** 11:.3g}")
+    _, best, lo, steps = res
+    # the returned controller's norm recomputed by hinf_norm (WarmNorm only ranked levels)
+    nrm = hinf_norm(make_ss(*loop(best), pt.dt))
+    if not np.isfinite(nrm):
+        raise InfeasibleError("discrete Riccati iteration: best controller not stabilising")
     ak, bk, ck, dk = best
-    return DiscreteOutcome(ak, bk @ ty, tu @ ck, tu @ dk @ ty, float(nrm), float(lo), steps)
+    lo = float(lo) if lo is not None else None
+    return DiscreteOutcome(ak, bk @ ty, tu @ ck, tu @ dk @ ty, float(nrm), lo, steps)
