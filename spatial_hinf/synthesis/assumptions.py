@@ -222,11 +222,22 @@ def check_assumptions(P: control.StateSpace, nmeas: int, ncon: int) -> Assumptio
 
 
 def infeasibility_hint(P: control.StateSpace, nmeas: int, ncon: int) -> str:
-    """A one-line hint naming the failed stabilisability/detectability test, if any."""
+    """A one-line hint naming the failed stabilisability/detectability test, if any.
+
+    Only the two PBH tests of :func:`check_assumptions` are run (the rank and axis-zero
+    checks are not needed for the hint; measured: they took 0.1 s of a 0.17 s Riccati
+    synthesis of the wafer-stage tracking plant).
+    """
     try:
-        rep = check_assumptions(P, nmeas, ncon)
+        validate_plant(P, nmeas, ncon)
+        pt = partition(P, nmeas, ncon)
+        msgs = []
+        for name, m, rows, what in (("stabilisable", pt.B2, False, "stabilisable from u"),
+                                    ("detectable", pt.C2, True, "detectable from y")):
+            bad = _pbh(pt.A, m, pt.discrete, rows=rows)
+            if bad:
+                msgs.append(f"{name} fails: unstable modes not {what}: " + ", ".join(
+                    f"lambda = {lam:.5g} (PBH residual {r:.2g})" for lam, r in bad))
     except Exception:  # noqa: BLE001 - a hint must never mask the original error
         return ""
-    msgs = [f"{c.name} fails: {c.detail}" for c in rep.checks
-            if not c.passed and c.name in ("stabilisable", "detectable")]
     return "; ".join(msgs)
