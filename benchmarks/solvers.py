@@ -1,6 +1,6 @@
 """Benchmark of the H-infinity synthesis back-ends, side by side.
 
-Run ``python benchmarks/solvers.py [--json out.json] [--lmi-max-order 30]``.
+Run ``python benchmarks/solvers.py [--json out.json] [--lmi-max-order 40]``.
 
 For each plant (SB10DD example, seeded random plants of order 5-60, the library's wafer-stage
 preview tracking plant at 10 kHz with the paper's low-pass and with the 1e6-span default
@@ -146,7 +146,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--orders", type=int, nargs="*", default=[5, 10, 20, 60])
-    ap.add_argument("--lmi-max-order", type=int, default=30,
+    ap.add_argument("--lmi-max-order", type=int, default=40,
                     help="skip LMI+Clarabel above this order (cost grows like n^6)")
     ap.add_argument("--scs-max-order", type=int, default=10,
                     help="skip LMI+SCS above this order (measured 177 s at n = 20)")
