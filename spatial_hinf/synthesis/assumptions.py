@@ -159,6 +159,23 @@ def _continuous_blocks(pt: Partition) -> Partition:
                      d[p1:, :m1], d[p1:, m1:], 0)
 
 
+def _pbh_checks(pt: Partition) -> list[AssumptionCheck]:
+    """The ``stabilisable`` and ``detectable`` checks (PBH tests) of a partitioned plant."""
+    region = "|z| >= 1" if pt.discrete else "Re s >= 0"
+    checks = []
+    for name, m, rows, pair, what in (
+            ("stabilisable", pt.B2, False, "(A, B2)", "stabilisable from u"),
+            ("detectable", pt.C2, True, "(C2, A)", "detectable from y")):
+        bad = _pbh(pt.A, m, pt.discrete, rows=rows)
+        checks.append(AssumptionCheck(
+            name, not bad,
+            (f"{pair} {name}: PBH rank full at every eigenvalue with " + region) if not bad
+            else f"unstable modes not {what}: " + ", ".join(
+                f"lambda = {lam:.5g} (PBH residual {r:.2g})" for lam, r in bad),
+            ("lmi", "riccati")))
+    return checks
+
+
 def check_assumptions(P: control.StateSpace, nmeas: int, ncon: int) -> AssumptionReport:
     """Check the standard H-infinity assumptions of a generalized plant.
 
@@ -189,22 +206,7 @@ def check_assumptions(P: control.StateSpace, nmeas: int, ncon: int) -> Assumptio
     validate_plant(P, nmeas, ncon)
     pt = partition(P, nmeas, ncon)
     disc = pt.discrete
-    region = "|z| >= 1" if disc else "Re s >= 0"
-    checks = []
-    bad = _pbh(pt.A, pt.B2, disc, rows=False)
-    checks.append(AssumptionCheck(
-        "stabilisable", not bad,
-        ("(A, B2) stabilisable: PBH rank full at every eigenvalue with " + region) if not bad
-        else "unstable modes not stabilisable from u: " + ", ".join(
-            f"lambda = {lam:.5g} (PBH residual {r:.2g})" for lam, r in bad),
-        ("lmi", "riccati")))
-    bad = _pbh(pt.A, pt.C2, disc, rows=True)
-    checks.append(AssumptionCheck(
-        "detectable", not bad,
-        ("(C2, A) detectable: PBH rank full at every eigenvalue with " + region) if not bad
-        else "unstable modes not detectable from y: " + ", ".join(
-            f"lambda = {lam:.5g} (PBH residual {r:.2g})" for lam, r in bad),
-        ("lmi", "riccati")))
+    checks = _pbh_checks(pt)
     cp = _continuous_blocks(pt)
     m1, m2, p1, p2 = cp.dims
     r12 = int(np.linalg.matrix_rank(cp.D12)) if cp.D12.size else 0
@@ -230,14 +232,7 @@ def infeasibility_hint(P: control.StateSpace, nmeas: int, ncon: int) -> str:
     """
     try:
         validate_plant(P, nmeas, ncon)
-        pt = partition(P, nmeas, ncon)
-        msgs = []
-        for name, m, rows, what in (("stabilisable", pt.B2, False, "stabilisable from u"),
-                                    ("detectable", pt.C2, True, "detectable from y")):
-            bad = _pbh(pt.A, m, pt.discrete, rows=rows)
-            if bad:
-                msgs.append(f"{name} fails: unstable modes not {what}: " + ", ".join(
-                    f"lambda = {lam:.5g} (PBH residual {r:.2g})" for lam, r in bad))
+        checks = _pbh_checks(partition(P, nmeas, ncon))
     except Exception:  # noqa: BLE001 - a hint must never mask the original error
         return ""
-    return "; ".join(msgs)
+    return "; ".join(f"{c.name} fails: {c.detail}" for c in checks if not c.passed)
