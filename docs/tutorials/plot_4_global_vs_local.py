@@ -63,9 +63,10 @@ print(f"design model: {model.n_modes} modes, {model.n_inputs} actuators, "
 # ``method="fast"`` exploits that the controller measures the reference
 # itself (a disturbance-feedforward problem, one Riccati equation per gamma
 # level); ``"lmi"`` and ``"riccati"`` give the same optimum through the generic
-# engine (which detects the same structure and uses one Lyapunov matrix). The default reference weight is the paper's 1 kHz low-pass times a
-# low-frequency boost, so that the design cannot trade static accuracy for a
-# lower peak (DESIGN.md section 7, trap 4); ``dc_error`` confirms it.
+# engine (which detects the same structure and uses one Lyapunov matrix). The
+# default reference weight is the paper's 1 kHz low-pass times a low-frequency
+# boost, so that the design cannot trade static accuracy for a lower peak
+# (DESIGN.md section 7, trap 4); ``dc_error`` confirms it.
 glob = design_global_feedforward(model, shapes, ws.wafer, tau=TAU, Ts=TS)
 
 
