@@ -384,7 +384,7 @@ def _cov_controller(
         DK = Dhat,  CK = (Chat - DK C2 Y) M^{-T},  BK = N^{-1} (Bhat - X B2 DK)
         AK = N^{-1} (Ahat - N BK C2 Y - X B2 CK M^T - X (A + B2 DK C2) Y) M^{-T}
 
-    Returns ``(ak, bk, ck, dk, margin, status, iterations)``.
+    Returns ``(ak, bk, ck, dk, margin, status, iterations, X, Y)``.
     """
     a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2
     d11, d12, d21 = pt.D11, pt.D12, pt.D21
@@ -430,7 +430,9 @@ def _cov_controller(
     xv, yv = np.array(x.value), np.array(y.value)
     xv, yv = 0.5 * (xv + xv.T), 0.5 * (yv + yv.T)
     u, sv, vt = np.linalg.svd(np.eye(n) - xv @ yv)
-    if sv[-1] <= 1e-13 * max(sv[0], 1e-300):
+    if not sv[-1] > 1e-300 or not np.all(np.isfinite(sv)):
+        # (an ill-conditioned I - X Y is not refused here: the reconstructed controller
+        # is verified by its closed-loop norm anyway)
         raise SolverError("controller LMI: I - X Y is singular at the centred point; "
                           "try a larger gamma_tol")
     rs = np.sqrt(sv)
@@ -443,7 +445,7 @@ def _cov_controller(
     bk = ni @ (np.array(bh.value) - xv @ b2 @ dk)
     ak = ni @ (np.array(ah.value) - n_mat @ bk @ c2 @ yv - xv @ b2 @ ck @ mt
                - xv @ (a + b2 @ dk @ c2) @ yv) @ mit
-    return ak, bk, ck, dk, tv, status, it
+    return ak, bk, ck, dk, tv, status, it, xv, yv
 
 
 def disturbance_feedforward(pt: Partition) -> np.ndarray | None:
@@ -733,21 +735,49 @@ def lmi_continuous(
         # more levels after the first verified controller unless that one is good
         delta = 0.5 * gamma_tol
         found = 0
+        start = None  # (delta, X, Y) of the best verified controller
         while (best is None or best[8] > good) and delta <= 2e-2 and found < 3:
             g1 = gopt * (1.0 + delta)
             try:
-                ak, bk, ck, dk, tv, st3, i3 = _cov_controller(pt, solver, g1, rs_bound)
+                ak, bk, ck, dk, tv, st3, i3, xv, yv = _cov_controller(pt, solver, g1, rs_bound)
                 it2 += i3
                 nrm = _closed_norm(pt, ak, bk, ck, dk)
                 if nrm <= g1 * (1.0 + 1e-6):
                     found += 1
                     if best is None or nrm < best[8]:
                         best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
+                        start = (delta, xv, yv)
                 else:
                     last = SolverError(f"reconstructed controller misses gamma = {g1:.8g}")
             except (SolverError, InfeasibleError) as exc:
                 last = exc
             delta *= 4.0
+        # homotopy towards gopt: re-pose the change-of-variables LMI in the coordinates
+        # where the last centred (Y, X) are equal and diagonal, at a 4x smaller back-off
+        # (where the optimum lies at infinity, X and Y grow like 1/delta; each step then
+        # sees only the growth since the previous one)
+        cur = pt
+        while start is not None and best[8] > good:
+            d0, xv, yv = start
+            nb = balanced_pair(cur, yv, xv, 0.0)
+            start = None
+            if nb is None or d0 / 4.0 < 0.25 * gamma_tol:
+                break
+            g1 = gopt * (1.0 + d0 / 4.0)
+            try:
+                # balanced values sqrt(eig(Y X)); the next point may grow about 4x
+                sig = float(np.sqrt(np.max(np.abs(np.linalg.eigvals(yv @ xv)))))
+                ak, bk, ck, dk, tv, st3, i3, xv, yv = _cov_controller(nb, solver, g1,
+                                                                       4e2 * max(sig, 1.0))
+            except (SolverError, InfeasibleError) as exc:
+                last = exc
+                break
+            it2 += i3
+            nrm = _closed_norm(nb, ak, bk, ck, dk)
+            if nrm <= g1 * (1.0 + 1e-6):
+                if nrm < best[8]:
+                    best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
+                start, cur = (d0 / 4.0, xv, yv), nb
     if best is None or best[8] > good:
         # controller LMI on the closed-loop Lyapunov matrix built from (R, S): first the
         # optimal (R, S), then centred ones at increasing back-offs (bounded); the
