@@ -71,9 +71,10 @@ def test_sb10dd_riccati(sb10dd) -> None:
 
 
 @pytest.mark.xfail(strict=False, reason="measured: the SB10DD optimum is approached with (R, S) "
-                   "growing without bound (nearly singular Riccati solution Y); with "
-                   "self-balancing and the change-of-variables controller LMI+Clarabel "
-                   "certifies 111.30297 (8.8e-5 above gamma_opt; was 4.5e-4), not 1e-5")
+                   "growing without bound (nearly singular Riccati solution Y); LMI+Clarabel "
+                   "certifies 111.2974 at gamma_tol 1e-6 (3.8e-5 above gamma_opt; 3.2e-5 at "
+                   "1e-5; domain='discrete' 1.1e-5; the session before: 4.5e-4), not 1e-5. The "
+                   "continuous elimination optimum itself is 111.2955 (2e-5 high)")
 def test_sb10dd_lmi(sb10dd) -> None:
     P, nm, nc = sb10dd
     r = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-6)
@@ -124,10 +125,11 @@ def test_random_plants_certified_default() -> None:
     assert stats["both"] > 0
 
 
-@pytest.mark.xfail(strict=False, reason="measured on seeds 0-59: LMI and Riccati within 1e-4 "
-                   "on 48; the LMI is higher on the others (up to 4e-3), its optimum gamma "
-                   "being within ~4e-5 but the controller reconstruction losing the rest "
-                   "where the optimum lies at infinity in (R, S); 1 LMI SolverError")
+@pytest.mark.xfail(strict=False, reason="measured on seeds 0-199: both methods returned on "
+                   "194, agreeing within 1e-4 on 164 (regular plants: 120 of 132); the LMI is "
+                   "higher on the other 30 (median 9e-4, 3 above 1e-2), mostly singular plants "
+                   "whose optimum lies at infinity in (R, S); LMI SolverError on 4, Riccati "
+                   "InfeasibleError on 2 singular plants")
 def test_random_plants_agreement_default() -> None:
     stats = _run_random(range(40))
     assert not stats["disagree"] and not stats["fail"]["lmi"] and not stats["fail"]["riccati"]
