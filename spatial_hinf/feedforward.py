@@ -173,6 +173,71 @@ def _dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     return 0.5 * (X + X.T)
 
 
+def _open_loop_cost_scale(A: np.ndarray, Q: np.ndarray) -> np.ndarray | None:
+    """Per-state open-loop cost ``sqrt(diag(W_o))``, ``W_o = A' W_o A + Q`` (``u = w = 0``).
+
+    The rounding floor of a computed Riccati solution ``X`` (:func:`_x_psd`): ``X`` is the
+    open-loop cost ``W_o`` less what the controls recover, so in state ``i`` it is known
+    only to about ``eps W_o[i, i]``. ``None`` if ``A`` is not stable (no ``W_o``).
+    """
+    if A.shape[0] == 0 or _spectral_radius(A) >= 1.0:
+        return None
+    try:
+        Wo = sla.solve_discrete_lyapunov(A.T, Q)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    w = np.diag(Wo)
+    if not np.all(np.isfinite(w)) or w.max() <= 0.0:
+        return None
+    return np.sqrt(np.maximum(w, 1e-300 * w.max()))
+
+
+#: Most negative eigenvalue of ``X`` in open-loop cost units (:func:`_x_psd`) read as rounding.
+X_PSD_RTOL = 1e-9
+
+
+def _x_psd(X: np.ndarray, x_scale: float, cost_scale: np.ndarray | None) -> tuple[bool, float]:
+    """Whether a computed Riccati solution ``X`` is positive semidefinite to rounding.
+
+    Two scales, either of which may pass ``X``:
+
+    * the global one (``min eig X >= -1e-6 max(|eig X|, x_scale)``; ``X ~ 0`` is legitimate,
+      exact tracking, so ``x_scale`` is a cost scale, not ``||X||``);
+    * per state, in units of the open-loop cost ``d = sqrt(diag(W_o))``
+      (:func:`_open_loop_cost_scale`): ``min eig (D^-1 X D^-1) >= -X_PSD_RTOL``. A
+      reference state whose open-loop cost is huge (the 1e6 boost of ``W_f``:
+      ``W_o ~ 5e10`` on the wafer-stage plant) but which the controls nearly cancel
+      (8 actuators, 9 modes: near-exact tracking, ``X ~ 1e-6`` there) carries an
+      absolute rounding error of ``eps W_o ~ 1e-5`` in ``X`` -- measured
+      ``-5.7e-6`` (of ``||X|| = 0.12``) at every level from 1e-3 to 1e11, i.e.
+      ``-5e-16`` in these units. The global test rejected all of them.
+
+    Parameters
+    ----------
+    X : numpy.ndarray
+        Symmetric Riccati solution.
+    x_scale : float
+        Absolute cost scale of the global test.
+    cost_scale : numpy.ndarray or None
+        ``sqrt(diag(W_o))`` per state, or ``None`` (global test only).
+
+    Returns
+    -------
+    ok : bool
+    ev_min : float
+        Smallest eigenvalue of ``X`` (for messages).
+    """
+    ev = np.linalg.eigvalsh(X)
+    if not np.all(np.isfinite(ev)):
+        return False, float("nan")
+    if ev.size == 0 or ev.min() >= -1e-6 * max(float(np.abs(ev).max()), x_scale, 1e-300):
+        return True, float(ev.min()) if ev.size else 0.0
+    if cost_scale is None:
+        return False, float(ev.min())
+    evn = np.linalg.eigvalsh(X / cost_scale[:, None] / cost_scale[None, :])
+    return bool(evn.min() >= -X_PSD_RTOL), float(ev.min())
+
+
 def _leading_markov(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
                     rtol: float = 1e-9) -> tuple[int, np.ndarray]:
     """First Markov parameter ``C A^(k-1) B`` (``D`` for ``k = 0``) of full column rank.
@@ -277,6 +342,7 @@ class _FullInformation:
         self.Q0, self.S0 = self.C1.T @ self.C1, self.C1.T @ self.Db
         self.x_scale = 1e-6 * np.linalg.norm(self.Q0, 2) / max(
             1.0 - _spectral_radius(self.A), 1e-12)
+        self.cost_scale = _open_loop_cost_scale(self.A, self.Q0)
         # lower bound ||P_perp D11||: the part of D11 no feedthrough of u can reach
         if self.delay == 0:
             Pperp = np.eye(nz) - D12 @ D12.T
@@ -313,10 +379,10 @@ class _FullInformation:
         except (np.linalg.LinAlgError, ValueError) as exc:
             self.why.append(f"are: {exc}")
             return None
-        ev = np.linalg.eigvalsh(X)
-        # X ~ 0 is legitimate (exact tracking): judge definiteness against the cost scale
-        if not np.all(np.isfinite(ev)) or ev.min() < -1e-6 * max(abs(ev).max(), self.x_scale):
-            self.why.append(f"X not psd ({ev.min():.3g} vs {abs(ev).max():.3g})")
+        # X ~ 0 is legitimate (exact tracking): judge definiteness against the cost scales
+        ok, ev_min = _x_psd(X, self.x_scale, self.cost_scale)
+        if not ok:
+            self.why.append(f"X not psd ({ev_min:.3g} vs {np.linalg.norm(X, 2):.3g})")
             return None
         H = R + self.Bb.T @ X @ self.Bb
         Huu, Huw = H[nw:, nw:], H[nw:, :nw]

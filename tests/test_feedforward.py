@@ -379,3 +379,47 @@ def test_gamma_non_increasing_in_tau_full(ws, model, truth_shapes):
         assert d.certificate.ok
         g.append(d.gamma)
     assert _non_increasing(g), dict(enumerate(g))
+
+
+@pytest.fixture(scope="module")
+def global_design_8(ws, truth_shapes):
+    from spatial_hinf import design_global_feedforward
+
+    return design_global_feedforward(ws.model(6), truth_shapes, ws.wafer)
+
+
+def test_global_design_all_8_actuators(global_design, global_design_8):
+    """All 8 actuators (9 modes, over-actuated): certified, and no worse than the
+    4-actuator design (a special case). The fast path used to reject every level ("X not
+    psd": ``X ~ 1e-6`` on the boost state whose open-loop cost is 5e10, computed to
+    ``eps * 5e10``). Measured: 2.2826794818e-05 (the two-Riccati
+    :func:`riccati_discrete` 2.2826794818e-05; ``sigma_min(R[1:]) = 3.6e-4``, heave is
+    nearly reachable without exciting the other 8 modes), against 2.9244198724."""
+    from spatial_hinf.synthesis._common import partition
+    from spatial_hinf.synthesis.riccati import riccati_discrete
+
+    d8, d4 = global_design_8, global_design
+    assert d8.plant.ncon == 8 and d4.plant.ncon == 4
+    assert d8.certificate.ok and d8.certificate.stable and d8.status == "converged"
+    assert np.max(np.abs(np.linalg.eigvals(d8.K.A))) < 1
+    assert d8.gamma <= d4.gamma * (1 + 1e-6)
+    assert d8.gamma < 1e-4
+    assert d8.dc_error < 1e-4
+    # independent engine on the same plant: discrete FI + full-control Riccati, verified
+    P = d8.plant
+    od = riccati_discrete(partition(P.sys, P.nmeas, P.ncon), gamma_tol=1e-6)
+    assert od.gamma == pytest.approx(d8.gamma, rel=1e-4)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "hinfsyn's certificate evaluates the full 82-state loop, whose rounding noise "
+    "(1.2e-4, ~1e-11 ||P11|| = 5e6) exceeds the optimum 2.28e-5: the verified discrete "
+    "Riccati controller is refused and the regularised bilinear fallback returns 1.04e6 "
+    "(synthesis/_driver.py _certify; feedforward._loop_norm reduces the loop exactly)"))
+def test_global_design_all_8_actuators_riccati(ws, truth_shapes, global_design_8):
+    from spatial_hinf import design_global_feedforward
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # its dc_error
+        d = design_global_feedforward(ws.model(6), truth_shapes, ws.wafer, method="riccati")
+    assert d.gamma == pytest.approx(global_design_8.gamma, rel=1e-4)
