@@ -265,7 +265,8 @@ def hinfsyn(
     from .assumptions import infeasibility_hint
 
     # necessary conditions first (PBH): no stabilising controller exists otherwise, and an
-    # SDP solver tends to report a numerical failure instead of infeasibility
+    # SDP solver tends to report a numerical failure instead of infeasibility. (Past this
+    # point the hint is empty, so a solver's InfeasibleError is passed on as it is.)
     hint = infeasibility_hint(P, nmeas, ncon)
     if hint:
         raise InfeasibleError(f"no internally stabilising controller exists: {hint}")
@@ -273,13 +274,6 @@ def hinfsyn(
     ptc, sc = _to_continuous(pt)
     d22 = ptc.D22.copy()
     work = _balance(ptc.replace(D22=np.zeros_like(ptc.D22)))
-
-    def run_riccati(w: Partition, tol: float):
-        try:
-            return riccati_continuous(w, gamma_tol=tol, regularisation=regularisation)
-        except InfeasibleError as exc:
-            hint = infeasibility_hint(P, nmeas, ncon)
-            raise InfeasibleError(f"{exc}. {hint}".strip()) from None
 
     resid = None
     direct = None
@@ -303,24 +297,20 @@ def hinfsyn(
         return _result(K, cl, cert, od.gamma_lower, method, None, "converged",
                        od.iterations, t0)
     if method == "riccati":
-        out = run_riccati(work, gamma_tol)
+        out = riccati_continuous(work, gamma_tol=gamma_tol, regularisation=regularisation)
         ek = out.ek
         ak, bk, ck, dk = out.ak, out.bk, out.ck, out.dk
         claimed = out.gamma
         glow = None if out.regularised else out.gamma_lower
         status = "converged_regularised" if out.regularised else "converged"
         iters = out.iterations
-    elif structure == "auto" and pt.discrete and disturbance_feedforward(pt) is not None:
+    elif structure == "auto" and pt.discrete and (di := disturbance_feedforward(pt)) is not None:
         # discrete disturbance-feedforward problem (e.g. preview feedforward, y = w): one
         # Lyapunov matrix in discrete time (the bilinear image's D12 = P12(-1) may vanish)
         dpt = pt.replace(D22=np.zeros_like(pt.D22))
         base, g0 = _df_preconditioned(dpt)
-        try:
-            lo = lmi_df_discrete(_scale_z(base, g0), disturbance_feedforward(base),
-                                 solver=solver_name, gamma_tol=gamma_tol)
-        except InfeasibleError as exc:
-            hint = infeasibility_hint(P, nmeas, ncon)
-            raise InfeasibleError(f"{exc}. {hint}".strip()) from None
+        # (D21, hence D21^{-1}, is invariant under the state scaling)
+        lo = lmi_df_discrete(_scale_z(base, g0), di, solver=solver_name, gamma_tol=gamma_tol)
         ek = np.eye(lo.ak.shape[0])
         ak, bk, ck, dk = lo.ak, lo.bk, lo.ck, lo.dk
         claimed, glow = lo.gamma * g0, lo.gamma_opt * g0
@@ -369,9 +359,6 @@ def hinfsyn(
         for b in bases:
             try:
                 cand = run_lmi(b)
-            except InfeasibleError as exc:
-                hint = infeasibility_hint(P, nmeas, ncon)
-                raise InfeasibleError(f"{exc}. {hint}".strip()) from None
             except SolverError as exc:
                 err = exc
                 continue

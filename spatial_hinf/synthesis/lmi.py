@@ -42,7 +42,7 @@ Sec. 16.7 (disturbance feedforward).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import cvxpy as cp
@@ -552,34 +552,50 @@ def _df_controller(pt: Partition, di: np.ndarray, f: np.ndarray, lw: np.ndarray)
     return ak, bk, ck, dk
 
 
+def _df_backoff(pt: Partition, di: np.ndarray, gopt: float, gamma_tol: float, st1: str,
+                it: int, gains: Any) -> LmiOutcome:
+    """Back-off loop shared by the DF solvers: the first verified controller.
+
+    At ``g1 = gopt (1 + delta)``, ``delta = gamma_tol / 2 * 4^k <= 2e-2``, first the
+    optimal point's gains, then a centred point's (one more SDP):
+    ``gains(g1, centred) -> (F, L, margin, status, iterations)``. The DF controller
+    (:func:`_df_controller`) is accepted when its closed loop verifiably achieves ``g1``.
+    """
+    last: Exception | None = None
+    for delta in 0.5 * gamma_tol * 4.0 ** np.arange(12):
+        if delta > 2e-2:
+            break
+        g1 = gopt * (1.0 + delta)
+        for centred in (False, True):
+            try:
+                f, lw, tv, st2, i2 = gains(g1, centred)
+                it += i2
+                ak, bk, ck, dk = _df_controller(pt, di, f, lw)
+                nrm = _closed_norm(pt, ak, bk, ck, dk)
+                if nrm <= g1 * (1.0 + 1e-6):
+                    status = "optimal" if st1 == st2 == "optimal" else "optimal_inaccurate"
+                    return LmiOutcome(ak, bk, ck, dk, g1, gopt, status, it, tv, nrm)
+                last = SolverError(f"full-information controller misses gamma = {g1:.8g}")
+            except (SolverError, InfeasibleError, np.linalg.LinAlgError) as exc:
+                last = exc
+    raise SolverError(f"full-information controller failed at back-offs up to 2e-2 ({last}); "
+                      "try solver='SCS', method='riccati' or a larger gamma_tol")
+
+
 def _lmi_df(pt: Partition, di: np.ndarray, solver: str, gamma_tol: float,
             eps: float) -> LmiOutcome:
     """DF problem: minimise gamma in the full-information LMI, then a centred controller."""
     r, f0, l0, gopt, _, st1, it = _fi_lmi(pt, solver, None, eps)
     bound = 1e2 * max(float(np.max(np.linalg.eigvalsh(r))) if pt.n else 1.0, 1.0)
-    last: Exception | None = None
-    # the optimal point first (its gains are often already within the tolerance), then
-    # centred points at growing back-offs
-    tries = [(d, centred) for d in 0.5 * gamma_tol * 4.0 ** np.arange(12) if d <= 2e-2
-             for centred in (False, True)]
-    for delta, centred in tries:
-        g1 = gopt * (1.0 + delta)
-        try:
-            if centred:
-                _, f, lw, _, tv, st2, i2 = _fi_lmi(pt, solver, g1, eps, bound)
-                it += i2
-            else:
-                f, lw, tv, st2 = f0, l0, eps, st1
-            ak, bk, ck, dk = _df_controller(pt, di, f, lw)
-            nrm = _closed_norm(pt, ak, bk, ck, dk)
-            if nrm <= g1 * (1.0 + 1e-6):
-                status = "optimal" if st1 == st2 == "optimal" else "optimal_inaccurate"
-                return LmiOutcome(ak, bk, ck, dk, g1, gopt, status, it, tv, nrm)
-            last = SolverError(f"full-information controller misses gamma = {g1:.8g}")
-        except (SolverError, InfeasibleError) as exc:
-            last = exc
-    raise SolverError(f"full-information controller failed at back-offs up to 2e-2 ({last}); "
-                      "try solver='SCS', method='riccati' or a larger gamma_tol")
+
+    def gains(g1: float, centred: bool):
+        # the optimal point's gains are often already within the tolerance
+        if not centred:
+            return f0, l0, eps, st1, 0
+        _, f, lw, _, tv, st2, i2 = _fi_lmi(pt, solver, g1, eps, bound)
+        return f, lw, tv, st2, i2
+
+    return _df_backoff(pt, di, gopt, gamma_tol, st1, it, gains)
 
 
 def lmi_df_discrete(pt: Partition, di: np.ndarray, *, solver: str = "CLARABEL",
@@ -588,15 +604,17 @@ def lmi_df_discrete(pt: Partition, di: np.ndarray, *, solver: str = "CLARABEL",
 
     1. the full-information elimination LMI in discrete time (only the ``R`` inequality of
        Gahinet & Apkarian 1994 with ``R > 0``), minimising gamma;
-    2. at ``g1 = gamma (1 + delta)`` a centred ``R``; ``P = g1 R^{-1}`` satisfies the strict
-       discrete bounded-real Riccati inequality and gives the full-information gains
-       (Green & Limebeer 1995, ch. 11) ``u = F x + L w``::
+    2. at ``g1 = gamma (1 + delta)`` the optimal ``R`` (strictly feasible at every
+       ``g1 > gopt``: the LMI is monotone in gamma), else a centred one;
+       ``P = g1 R^{-1}`` satisfies the strict discrete bounded-real Riccati inequality and
+       gives the full-information gains (Green & Limebeer 1995, ch. 11)
+       ``u = F x + L w``::
 
            H = [D11 D12]^T [D11 D12] - diag(g1^2 I, 0) + [B1 B2]^T P [B1 B2]
            F = -H_uu^{-1} (B2^T P A + D12^T C1),   L = -H_uu^{-1} H_uw;
 
     3. the DF controller (:func:`_df_controller`), accepted when its closed loop verifiably
-       achieves ``g1`` (else ``delta`` grows, bounded).
+       achieves ``g1`` (else ``delta`` grows, bounded; :func:`_df_backoff`).
 
     ``pt`` should be scaled (states and ``z``) so that gamma is about one.
     """
@@ -608,38 +626,23 @@ def lmi_df_discrete(pt: Partition, di: np.ndarray, *, solver: str = "CLARABEL",
     m1 = b1.shape[1]
     bb = np.hstack([b1, b2])
     db = np.hstack([d11, d12])
-    last: Exception | None = None
-    delta = 0.5 * gamma_tol
-    # the optimal R is strictly feasible at every g1 > gopt (the LMI is monotone in g):
-    # try it first at each level, and a centred R (one more SDP) only if that fails
-    tries = [(d, centred) for d in 0.5 * gamma_tol * 4.0 ** np.arange(12) if d <= 2e-2
-             for centred in (False, True)]
-    for delta, centred in tries:
-        g1 = gopt * (1.0 + delta)
-        try:
-            if centred:
-                rc, _, _, st2, i2 = _elimination(sp, solver, g1, eps, True, bound=bound,
-                                                 fi_only=True)
-                it += i2
-            else:
-                rc, st2 = r, st1
-            pm = g1 * np.linalg.inv(0.5 * (rc + rc.T))
-            h = db.T @ db + bb.T @ pm @ bb
-            h[:m1, :m1] -= g1 * g1 * np.eye(m1)
-            huu = 0.5 * (h[m1:, m1:] + h[m1:, m1:].T)
-            f = -np.linalg.solve(huu, b2.T @ pm @ a + d12.T @ c1)
-            lw = -np.linalg.solve(huu, h[m1:, :m1])
-            ak, bk, ck, dk = _df_controller(sp, di, f, lw)
-            nrm = _closed_norm(sp, ak, bk, ck, dk)
-            if nrm <= g1 * (1.0 + 1e-6):
-                status = "optimal" if st1 == st2 == "optimal" else "optimal_inaccurate"
-                return LmiOutcome(ak, bk, su[:, None] * ck, su[:, None] * dk, g1, gopt,
-                                  status, it, 0.0, nrm)
-            last = SolverError(f"full-information controller misses gamma = {g1:.8g}")
-        except (SolverError, InfeasibleError, np.linalg.LinAlgError) as exc:
-            last = exc
-    raise SolverError(f"full-information controller failed at back-offs up to 2e-2 ({last}); "
-                      "try solver='SCS', method='riccati' or a larger gamma_tol")
+
+    def gains(g1: float, centred: bool):
+        rc, st2, i2 = r, st1, 0
+        if centred:
+            rc, _, _, st2, i2 = _elimination(sp, solver, g1, eps, True, bound=bound,
+                                             fi_only=True)
+        pm = g1 * np.linalg.inv(0.5 * (rc + rc.T))
+        h = db.T @ db + bb.T @ pm @ bb
+        h[:m1, :m1] -= g1 * g1 * np.eye(m1)
+        huu = 0.5 * (h[m1:, m1:] + h[m1:, m1:].T)
+        f = -np.linalg.solve(huu, b2.T @ pm @ a + d12.T @ c1)
+        lw = -np.linalg.solve(huu, h[m1:, :m1])
+        return f, lw, 0.0, st2, i2
+
+    out = _df_backoff(sp, di, gopt, gamma_tol, st1, it, gains)
+    # back to the caller's u: u = su u'
+    return replace(out, ck=su[:, None] * out.ck, dk=su[:, None] * out.dk)
 
 
 def lmi_continuous(
