@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import control
 import numpy as np
 import pytest
@@ -50,6 +52,27 @@ def test_norm_vs_sweep(seed: int) -> None:
     sweep, refined = _sweep(sys)
     assert h >= sweep * (1 - 1e-12)  # never below a dense sweep
     assert h <= refined * (1 + 1e-6)  # and within 1e-6 above its local refinement
+
+
+def test_stiff_closed_loop_vs_sweep() -> None:
+    """A stiff closed loop (8 states, poles 0.33 .. 8.9e7 rad/s; data/stiff_closed_loop.npz:
+    seeded random D12 = 0 plant 36 of tests/_fixtures_synthesis.py closed with a high-gain
+    controller, D_K = 1.6e8). Its Hamiltonian pushes the crossing eigenvalues off the axis:
+    the level iteration alone stopped at 1.376 for a peak of 1.441 near 0.47 rad/s, and a
+    synthesis 'certified' that controller. Never below the sweep, within 1e-6 of its
+    refinement."""
+    m = np.load(Path(__file__).parent / "data" / "stiff_closed_loop.npz")
+    sys = control.ss(m["A"], m["B"], m["C"], m["D"])
+    assert np.max(np.abs(np.linalg.eigvals(m["A"]))) > 1e7
+    a, b, c, d = ss_data(sys)
+    w = np.logspace(-2, 9, 20000)
+    vals = np.array([sigma_max(a, b, c, d, x) for x in w])
+    k = int(np.argmax(vals))
+    res = minimize_scalar(lambda x: -sigma_max(a, b, c, d, x), bounds=(w[k - 1], w[k + 1]),
+                          method="bounded", options={"xatol": 1e-13})
+    h = hinf_norm(sys)
+    assert h >= vals.max() * (1 - 1e-12)
+    assert h <= max(vals.max(), -res.fun) * (1 + 1e-6)
 
 
 @pytest.mark.parametrize("seed", range(20))

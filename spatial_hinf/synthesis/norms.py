@@ -66,6 +66,32 @@ def _imag_axis_freqs(a, b, c, d, gamma: float) -> np.ndarray:
     return np.unique(np.round(w, 14))
 
 
+def _grid_peaks(a, b, c, d, poles: np.ndarray, top: int = 6) -> tuple[np.ndarray, float]:
+    """Frequencies of the largest values of ``sigma_max`` on a log grid, and the grid
+    ratio (a lower-bound search only: the values come from the eigen-decomposition of
+    ``A``, vectorised, and the caller re-evaluates the returned frequencies exactly)."""
+    mags = np.abs(poles)
+    mags = mags[mags > 0]
+    if not mags.size or not b.size or not c.size:
+        return np.zeros(0), 1.0
+    lo, hi = float(mags.min()) / 10.0, float(mags.max()) * 10.0
+    npts = int(min(800, max(60, 40 * np.log10(hi / lo))))
+    w = np.logspace(np.log10(lo), np.log10(hi), npts)
+    ratio = float(w[1] / w[0])
+    lam, v = np.linalg.eig(a)
+    if not np.linalg.cond(v) < 1e10:
+        # defective A: a coarse grid, evaluated exactly
+        step = max(1, npts // 60)
+        return w[::step], ratio**step
+    cv = c @ v
+    vb = np.linalg.solve(v, b)
+    g = d[None, :, :] + np.einsum("pn,wn,nm->wpm", cv, 1.0 / (1j * w[:, None] - lam[None, :]),
+                                  vb)
+    val = np.linalg.norm(g, ord=2, axis=(1, 2))
+    val[~np.isfinite(val)] = 0.0
+    return w[np.argsort(val)[::-1][:top]], ratio
+
+
 def _hinf_continuous(a, b, c, d, rtol: float, sig: Any = None) -> tuple[float, float]:
     """Return ``(norm, peak frequency)`` of a stable continuous system.
 
@@ -92,6 +118,20 @@ def _hinf_continuous(a, b, c, d, rtol: float, sig: Any = None) -> tuple[float, f
         v = sig(w)
         if v > best:
             best, wbest = v, w
+    # safeguard: a logarithmic grid over the poles' frequency range, its largest values
+    # re-evaluated exactly. The Hamiltonian of a stiff closed loop (measured: a high-gain
+    # controller with a pole at -2.6e8) can push the crossing eigenvalues off the axis,
+    # and the level iteration then stops at the initial bound (1.376 for a true 1.441)
+    gw, ratio = _grid_peaks(a, b, c, d, poles)
+    for w in gw:
+        v = sig(w)
+        if v > best:
+            best, wbest = v, w
+            # the peak lies within one grid step of its best grid point
+            res = minimize_scalar(lambda x: -sig(x), bounds=(w / ratio, w * ratio),
+                                  method="bounded", options={"xatol": 1e-10 * w})
+            if -res.fun > best:
+                best, wbest = float(-res.fun), float(res.x)
     if best == 0.0:
         return 0.0, 0.0
     for _ in range(_MAX_ITER):
