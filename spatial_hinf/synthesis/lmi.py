@@ -138,15 +138,29 @@ def _sym(e: Any) -> Any:
     return 0.5 * (e + e.T)
 
 
+#: Clarabel settings tried first (then Clarabel's defaults). Measured on the SLICOT SB10DD
+#: example, whose (R, S) have an inherent eigenvalue spread of about 3e4: with the default
+#: static KKT regularisation (1e-8) the elimination optimum stalls 2e-5 to 3e-5 above
+#: gamma_opt whatever the tolerances; 1e-10 to 1e-12 brings it to 1e-6 to 3e-6 with status
+#: optimal (1e-14 is too little: 8e-5).
+CLARABEL_SETTINGS: dict[str, float] = {"static_regularization_constant": 1e-11}
+
+
 def _solve(prob: cp.Problem, solver: str, stage: str) -> tuple[str, int]:
-    try:
-        prob.solve(solver=solver)
-    except cp.error.SolverError as exc:
-        raise SolverError(
-            f"{stage}: cvxpy solver {solver} failed ({exc}); try solver='SCS' or 'CLARABEL', "
-            "or method='riccati'"
-        ) from None
-    status, ok = STATUS_MAP.get(prob.status, (str(prob.status), False))
+    attempts = [CLARABEL_SETTINGS, {}] if solver == "CLARABEL" else [{}]
+    for k, opts in enumerate(attempts):
+        try:
+            prob.solve(solver=solver, **opts)
+        except cp.error.SolverError as exc:
+            if k + 1 < len(attempts):
+                continue
+            raise SolverError(
+                f"{stage}: cvxpy solver {solver} failed ({exc}); try solver='SCS' or "
+                "'CLARABEL', or method='riccati'"
+            ) from None
+        status, ok = STATUS_MAP.get(prob.status, (str(prob.status), False))
+        if status == "optimal" or k + 1 == len(attempts):
+            break
     it = 0
     stats = getattr(prob, "solver_stats", None)
     if stats is not None and stats.num_iters is not None:
@@ -371,10 +385,14 @@ def _cov_controller(
     solver: str,
     gamma_fixed: float,
     bound: float,
+    discrete: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, str, int]:
     """Centred change-of-variables LMI at a fixed level and the explicit controller.
 
-    Scherer, Gahinet & Chilali (1997), continuous time, ``D22 = 0``: with
+    Scherer, Gahinet & Chilali (1997), ``D22 = 0``, continuous or (``discrete``) discrete
+    time (the congruence ``diag(Pi, Pi, I, I)`` of the Schur-complemented discrete bounded
+    real lemma ``[[P, P Acl, P Bcl, 0], [., P, 0, Ccl^T], [., ., g I, Dcl^T], [., ., ., g I]]
+    > 0``, with ``Pi^T P Pi = [[Y, I], [I, X]]``): with
     ``[[Y, I], [I, X]] > 0`` and the new variables ``(Ahat, Bhat, Chat, Dhat)`` the
     bounded real lemma of the closed loop is linear. At ``gamma_fixed`` the margin ``t`` is
     maximised (``X, Y <= bound I``), which keeps ``I - X Y`` away from singular, and the
@@ -398,26 +416,42 @@ def _cov_controller(
     dh = cp.Variable((m2, p2))
     t = cp.Variable()
     g = gamma_fixed
-    b2c = b2 @ ch
-    bc2 = bh @ c2
-    m11 = a @ y + y @ a.T + b2c + b2c.T
-    m22 = a.T @ x + x @ a + bc2 + bc2.T
-    m21 = ah + (a + b2 @ dh @ c2).T
-    m31 = (b1 + b2 @ dh @ d21).T
-    m32 = (x @ b1 + bh @ d21).T
-    m41 = c1 @ y + d12 @ ch
-    m42 = c1 + d12 @ dh @ c2
-    m43 = d11 + d12 @ dh @ d21
-    big = cp.bmat([
-        [m11, m21.T, m31.T, m41.T],
-        [m21, m22, m32.T, m42.T],
-        [m31, m32, -g * np.eye(m1), m43.T],
-        [m41, m42, m43, -g * np.eye(p1)],
-    ])
-    size = 2 * n + m1 + p1
+    pv = cp.bmat([[y, np.eye(n)], [np.eye(n), x]])
+    if discrete:
+        # Pi^T P Acl Pi, Pi^T P Bcl, Ccl Pi and Dcl in the new variables
+        at = cp.bmat([[a @ y + b2 @ ch, a + b2 @ dh @ c2], [ah, x @ a + bh @ c2]])
+        bt = cp.vstack([b1 + b2 @ dh @ d21, x @ b1 + bh @ d21])
+        ct = cp.hstack([c1 @ y + d12 @ ch, c1 + d12 @ dh @ c2])
+        dt_ = d11 + d12 @ dh @ d21
+        z2 = np.zeros((2 * n, p1))
+        big = cp.bmat([
+            [pv, at, bt, z2],
+            [at.T, pv, np.zeros((2 * n, m1)), ct.T],
+            [bt.T, np.zeros((m1, 2 * n)), g * np.eye(m1), dt_.T],
+            [z2.T, ct, dt_, g * np.eye(p1)],
+        ])
+        brl = _sym(big) >> t * np.eye(4 * n + m1 + p1)
+    else:
+        b2c = b2 @ ch
+        bc2 = bh @ c2
+        m11 = a @ y + y @ a.T + b2c + b2c.T
+        m22 = a.T @ x + x @ a + bc2 + bc2.T
+        m21 = ah + (a + b2 @ dh @ c2).T
+        m31 = (b1 + b2 @ dh @ d21).T
+        m32 = (x @ b1 + bh @ d21).T
+        m41 = c1 @ y + d12 @ ch
+        m42 = c1 + d12 @ dh @ c2
+        m43 = d11 + d12 @ dh @ d21
+        big = cp.bmat([
+            [m11, m21.T, m31.T, m41.T],
+            [m21, m22, m32.T, m42.T],
+            [m31, m32, -g * np.eye(m1), m43.T],
+            [m41, m42, m43, -g * np.eye(p1)],
+        ])
+        brl = _sym(big) << -t * np.eye(2 * n + m1 + p1)
     cons = [
-        _sym(big) << -t * np.eye(size),
-        cp.bmat([[y, np.eye(n)], [np.eye(n), x]]) >> t * np.eye(2 * n),
+        brl,
+        pv >> t * np.eye(2 * n),
         x << bound * np.eye(n), y << bound * np.eye(n),
         t <= 1.0,
     ]
@@ -730,57 +764,58 @@ def lmi_continuous(
     rs_bound = 1e2 * max(float(np.max(np.linalg.eigvalsh(r))),
                          float(np.max(np.linalg.eigvalsh(s))), 1.0)
     good = gopt * (1.0 + max(gamma_tol, 1e-6))
-    if not discrete:
-        # continuous: centred change-of-variables LMI at gopt (1 + delta), explicit
-        # controller, accepted once its closed loop verifiably achieves the level;
-        # delta grows geometrically (the solver's gopt may be slightly optimistic)
-        # the achieved norm is not monotone in delta, so the scan goes on for up to two
-        # more levels after the first verified controller unless that one is good
-        delta = 0.5 * gamma_tol
-        found = 0
-        start = None  # (delta, X, Y) of the best verified controller
-        while (best is None or best[8] > good) and delta <= 2e-2 and found < 3:
-            g1 = gopt * (1.0 + delta)
-            try:
-                ak, bk, ck, dk, tv, st3, i3, xv, yv = _cov_controller(pt, solver, g1, rs_bound)
-                it2 += i3
-                nrm = _closed_norm(pt, ak, bk, ck, dk)
-                if nrm <= g1 * (1.0 + 1e-6):
-                    found += 1
-                    if best is None or nrm < best[8]:
-                        best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
-                        start = (delta, xv, yv)
-                else:
-                    last = SolverError(f"reconstructed controller misses gamma = {g1:.8g}")
-            except (SolverError, InfeasibleError) as exc:
-                last = exc
-            delta *= 4.0
-        # homotopy towards gopt: re-pose the change-of-variables LMI in the coordinates
-        # where the last centred (Y, X) are equal and diagonal, at a 4x smaller back-off
-        # (where the optimum lies at infinity, X and Y grow like 1/delta; each step then
-        # sees only the growth since the previous one)
-        cur = pt
-        while start is not None and best[8] > good:
-            d0, xv, yv = start
-            nb = balanced_pair(cur, yv, xv, 0.0)
-            start = None
-            if nb is None or d0 / 4.0 < 0.25 * gamma_tol:
-                break
-            g1 = gopt * (1.0 + d0 / 4.0)
-            try:
-                # balanced values sqrt(eig(Y X)); the next point may grow about 4x
-                sig = float(np.sqrt(np.max(np.abs(np.linalg.eigvals(yv @ xv)))))
-                ak, bk, ck, dk, tv, st3, i3, xv, yv = _cov_controller(nb, solver, g1,
-                                                                       4e2 * max(sig, 1.0))
-            except (SolverError, InfeasibleError) as exc:
-                last = exc
-                break
+    # centred change-of-variables LMI at gopt (1 + delta) (continuous or discrete), explicit
+    # controller, accepted once its closed loop verifiably achieves the level;
+    # delta grows geometrically (the solver's gopt may be slightly optimistic)
+    # the achieved norm is not monotone in delta, so the scan goes on for up to two
+    # more levels after the first verified controller unless that one is good
+    delta = 0.5 * gamma_tol
+    found = 0
+    start = None  # (delta, X, Y) of the best verified controller
+    while (best is None or best[8] > good) and delta <= 2e-2 and found < 3:
+        g1 = gopt * (1.0 + delta)
+        try:
+            ak, bk, ck, dk, tv, st3, i3, xv, yv = _cov_controller(pt, solver, g1, rs_bound,
+                                                                   discrete)
             it2 += i3
-            nrm = _closed_norm(nb, ak, bk, ck, dk)
+            nrm = _closed_norm(pt, ak, bk, ck, dk)
             if nrm <= g1 * (1.0 + 1e-6):
-                if nrm < best[8]:
+                found += 1
+                if best is None or nrm < best[8]:
                     best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
-                start, cur = (d0 / 4.0, xv, yv), nb
+                    start = (delta, xv, yv)
+            else:
+                last = SolverError(f"reconstructed controller misses gamma = {g1:.8g}")
+        except (SolverError, InfeasibleError) as exc:
+            last = exc
+        delta *= 4.0
+    # homotopy towards gopt: re-pose the change-of-variables LMI in the coordinates
+    # where the last centred (Y, X) are equal and diagonal, at a 4x smaller back-off
+    # (where the optimum lies at infinity, X and Y grow like 1/delta; each step then
+    # sees only the growth since the previous one)
+    cur = pt
+    while start is not None and best[8] > good:
+        d0, xv, yv = start
+        nb = balanced_pair(cur, yv, xv, 0.0)
+        start = None
+        if nb is None or d0 / 4.0 < 0.25 * gamma_tol:
+            break
+        g1 = gopt * (1.0 + d0 / 4.0)
+        try:
+            # balanced values sqrt(eig(Y X)); the next point may grow about 4x
+            sig = float(np.sqrt(np.max(np.abs(np.linalg.eigvals(yv @ xv)))))
+            ak, bk, ck, dk, tv, st3, i3, xv, yv = _cov_controller(nb, solver, g1,
+                                                                   4e2 * max(sig, 1.0),
+                                                                   discrete)
+        except (SolverError, InfeasibleError) as exc:
+            last = exc
+            break
+        it2 += i3
+        nrm = _closed_norm(nb, ak, bk, ck, dk)
+        if nrm <= g1 * (1.0 + 1e-6):
+            if nrm < best[8]:
+                best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
+            start, cur = (d0 / 4.0, xv, yv), nb
     if best is None or best[8] > good:
         # controller LMI on the closed-loop Lyapunov matrix built from (R, S): first the
         # optimal (R, S), then centred ones at increasing back-offs (bounded); the
