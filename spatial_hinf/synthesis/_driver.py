@@ -19,15 +19,17 @@ Pipeline (both methods):
 from __future__ import annotations
 
 import time
+from dataclasses import replace as dc_replace
 
 import control
 import numpy as np
 import scipy.linalg as sla
 
 from .._validate import check_positive, fail
-from ..errors import CertificateError, InfeasibleError, SolverError
+from ..errors import CertificateError, InfeasibleError, InputError, SolverError
 from ._common import (
     Partition,
+    bilinear_c2d,
     bilinear_d2c,
     bilinear_scale,
     lft,
@@ -39,7 +41,12 @@ from ._common import (
 from ._common import balance_states as _balance
 from ._common import balanced_pair as _balanced
 from ._common import similarity as _similarity
-from .lmi import check_solver, disturbance_feedforward, lmi_continuous, lmi_df_discrete
+from .lmi import (
+    check_solver,
+    disturbance_feedforward,
+    lmi_continuous,
+    lmi_df_discrete,
+)
 from .norms import hinf_norm
 from .result import Certificate, HinfResult
 from .riccati import _fi_gains, rank_deficient, riccati_continuous, riccati_discrete
@@ -65,6 +72,26 @@ def _to_continuous(pt: Partition) -> tuple[Partition, float | None]:
     cp = Partition(a, b[:, :m1], b[:, m1:], c[:p1], c[p1:], d[:p1, :m1], d[:p1, m1:],
                    d[p1:, :m1], d[p1:, m1:], 0)
     return cp, sc
+
+
+def _tustin_scale(a: np.ndarray) -> float:
+    """Scale ``tw`` of the Tustin map for a continuous plant: the largest pole modulus (1
+    if all are zero), moved off any real pole so that ``tw I - A`` is invertible."""
+    ev = np.linalg.eigvals(a) if a.size else np.zeros(0)
+    tw = float(np.max(np.abs(ev))) if ev.size else 1.0
+    tw = tw if tw > 1e-12 else 1.0
+    while ev.size and np.min(np.abs(ev - tw)) < 1e-6 * tw:
+        tw *= 1.5
+    return tw
+
+
+def _to_discrete(pt: Partition, tw: float) -> Partition:
+    """Tustin image ``s = tw (z - 1)/(z + 1)`` of a continuous partition (``dt = True``)."""
+    m1, m2, p1, p2 = pt.dims
+    a, b, c, d = bilinear_c2d(pt.A, np.hstack([pt.B1, pt.B2]), np.vstack([pt.C1, pt.C2]),
+                              np.block([[pt.D11, pt.D12], [pt.D21, pt.D22]]), tw)
+    return Partition(a, b[:, :m1], b[:, m1:], c[:p1], c[p1:], d[:p1, :m1], d[:p1, m1:],
+                     d[p1:, :m1], d[p1:, m1:], True)
 
 
 def _gramian_scaling(pt: Partition, ak, bk, ck, dk, reg: float = 1e-6) -> Partition | None:
@@ -175,7 +202,7 @@ def hinfsyn(
     solver: str = "CLARABEL",
     gamma_tol: float = 1e-4,
     regularisation: float = 1e-6,
-    domain: str = "continuous",
+    domain: str = "auto",
     structure: str = "auto",
 ) -> HinfResult:
     """H-infinity synthesis with an independently certified result.
@@ -207,12 +234,13 @@ def hinfsyn(
     regularisation : float
         Relative ``eps`` of the output/input augmentation used by the Riccati method for
         singular problems (rank-deficient ``D12``/``D21`` after the bilinear map).
-    domain : {"discrete", "continuous"}
-        For discrete plants and ``method="lmi"``: pose the LMIs in discrete time (DESIGN
-        section 8 formulas) or, default, in the bilinear continuous domain (exact, and
-        measured better conditioned on 10 kHz plants whose poles crowd ``z = 1``). Both are
-        slow to converge when the optimum lies at infinity in the LMI variables (singular
-        Riccati solutions; e.g. the SB10DD example). Ignored for continuous plants.
+    domain : {"auto", "continuous", "discrete"}
+        For discrete plants and ``method="lmi"``: pose the LMIs in the bilinear continuous
+        domain (exact; measured better conditioned on 10 kHz plants whose poles crowd
+        ``z = 1``), in discrete time (DESIGN section 8 formulas; measured better where the
+        bilinear image's ``D12 = P12(-1)`` is nearly singular), or, default ``"auto"``, the
+        continuous domain first and the discrete one if that misses ``gamma_tol`` (the
+        better verified controller is kept). Ignored for continuous plants.
 
     structure : {"auto", "general"}
         For ``method="lmi"``: ``"auto"`` detects disturbance-feedforward plants (``D21``
@@ -257,8 +285,8 @@ def hinfsyn(
     if gamma_tol >= 1.0:
         raise fail("gamma_tol", "a relative tolerance below 1", gamma_tol)
     regularisation = check_positive("regularisation", regularisation)
-    if domain not in ("discrete", "continuous"):
-        raise fail("domain", "'discrete' or 'continuous'", repr(domain))
+    if domain not in ("auto", "discrete", "continuous"):
+        raise fail("domain", "'auto', 'discrete' or 'continuous'", repr(domain))
     if structure not in ("auto", "general"):
         raise fail("structure", "'auto' or 'general'", repr(structure))
 
@@ -277,27 +305,44 @@ def hinfsyn(
 
     resid = None
     direct = None
-    if method == "riccati" and pt.discrete and pt.n and not any(rank_deficient(pt)):
+    if method == "riccati" and pt.n and (pt.discrete or any(rank_deficient(work))):
         # regular in discrete time: discrete two-Riccati formulas directly (no bilinear
         # map, whose D12 = P12(z = -1) can be nearly singular although the discrete D12
-        # has full rank); every level verified by the closed-loop norm. Falls back to
-        # the bilinear path if it fails or does not certify.
+        # has full rank); every level verified by the closed-loop norm. A singular
+        # continuous plant (e.g. D12 = 0) is solved the same way on its Tustin image
+        # s = tw (z - 1)/(z + 1), whose D12 = P12(tw) is generically full rank (measured on
+        # seeded D12 = 0 plants: the eps-regularised continuous solution was up to 2e-3
+        # higher). Falls back to the (regularised) bilinear path if it fails or does not
+        # certify.
+        tw = None if pt.discrete else _tustin_scale(work.A)
+        dpt = pt.replace(D22=np.zeros_like(pt.D22)) if tw is None else _to_discrete(work, tw)
         try:
-            od = riccati_discrete(_balance(pt.replace(D22=np.zeros_like(pt.D22))),
+            if any(rank_deficient(dpt)):
+                raise SolverError("singular in discrete time")
+            od = riccati_discrete(_balance(dpt.replace(D22=np.zeros_like(dpt.D22))),
                                   gamma_tol=gamma_tol)
-            Kd = make_ss(*_restore_d22(od.ak, od.bk, od.ck, od.dk, pt.D22), P.dt)
+            kd = _restore_d22(od.ak, od.bk, od.ck, od.dk, dpt.D22)
+            if tw is not None:
+                kd = _restore_d22(*bilinear_d2c(*kd, tw), pt.D22)
+            Kd = make_ss(*kd, P.dt)
             cld, certd = _certify(P, Kd, nmeas, ncon, od.gamma, max(gamma_tol, 1e-6), None)
             if certd.ok:
                 direct = (Kd, cld, certd, od)
         except (InfeasibleError, SolverError, np.linalg.LinAlgError, ValueError):
             direct = None
-    if direct is not None:
+    if direct is not None and tw is None:
         K, cl, cert, od = direct
         # discrete two-Riccati path (regular in discrete time)
         return _result(K, cl, cert, od.gamma_lower, method, None, "converged",
                        od.iterations, t0)
     if method == "riccati":
-        out = riccati_continuous(work, gamma_tol=gamma_tol, regularisation=regularisation)
+        try:
+            out = riccati_continuous(work, gamma_tol=gamma_tol, regularisation=regularisation)
+        except (InfeasibleError, SolverError):
+            if direct is None:
+                raise
+            K, cl, cert, od = direct  # the Tustin image's certified solution stands
+            return _result(K, cl, cert, None, method, None, "converged", od.iterations, t0)
         ek = out.ek
         ak, bk, ck, dk = out.ak, out.bk, out.ck, out.dk
         claimed = out.gamma
@@ -317,54 +362,115 @@ def hinfsyn(
         status, iters, resid = lo.status, lo.iterations, None
         sc, d22 = None, pt.D22
     else:
-        lmi_discrete = pt.discrete and domain == "discrete"
-        base = pt.replace(D22=np.zeros_like(pt.D22)) if lmi_discrete else work
-        bases = [base]
+        # candidate problems (coordinates, posed in discrete time?): for each domain the
+        # closed-loop Gramian-scaled coordinates of a coarse Riccati design first, then the
+        # plain (diagonally balanced) ones; measured on seeded random plants, either
+        # coordinates and either domain can be the better conditioned one, so the
+        # candidates are tried in turn until one verifiably meets gamma_tol and the best
+        # verified controller is kept
+        domains = [False]
+        judge_all = pt.discrete
+        if pt.discrete:
+            domains = {"continuous": [False], "discrete": [True],
+                       "auto": [False, True]}[domain]
+        elif domain != "continuous" and any(rank_deficient(work)):
+            # singular continuous plant (e.g. D12 = 0): its infimum needs unbounded gain,
+            # i.e. (R, S) and the controller LMI's X, Y grow without bound; the Tustin map
+            # s = tw (z - 1)/(z + 1) (exact, norm preserving) gives a discrete problem
+            # whose D12 = P12(tw) is generically full rank, with a bounded optimum
+            # (measured on seeded D12 = 0 plants: 1e-3 above the Riccati value in
+            # continuous time, within 1e-6 in discrete time); continuous as fallback
+            domains = [True, False]
         g0 = 1.0
+        pre = None
         try:
             pre = riccati_continuous(work, gamma_tol=1e-2, regularisation=regularisation)
             g0 = pre.gamma
-            if lmi_discrete:
-                kp = _restore_d22(*_descriptor_to_ss(pre.ek, pre.ak, pre.bk, pre.ck, pre.dk, sc),
-                                  d22)
-                scaled = _gramian_scaling_discrete(P, base, make_ss(*kp, P.dt), nmeas, ncon)
-            else:
-                ek0 = pre.ek
-                a0, b0 = np.linalg.solve(ek0, pre.ak), np.linalg.solve(ek0, pre.bk)
-                scaled = _gramian_scaling(work, a0, b0, pre.ck, pre.dk)
-            if scaled is not None:
-                bases.insert(0, scaled)
         except (InfeasibleError, np.linalg.LinAlgError, ValueError):
             pass  # the LMI decides feasibility itself; only the preconditioning is lost
         if not np.isfinite(g0) or g0 <= 0:
             g0 = 1.0
+        cands: list[tuple[Partition, bool]] = []
+        tw = d22_tw = None  # Tustin scale (and image's D22) of a continuous plant in discrete time
+        for disc in domains:
+            if disc and not pt.discrete:
+                tw = _tustin_scale(work.A)
+                base = _balance(_to_discrete(work, tw))
+                # the image of a strictly proper P22 has D22 = P22(tw) != 0: designed for
+                # D22 = 0 and restored before mapping back
+                d22_tw = base.D22
+                base = base.replace(D22=np.zeros_like(base.D22))
+            else:
+                base = pt.replace(D22=np.zeros_like(pt.D22)) if disc else work
+            scaled = None
+            if pre is not None:
+                try:
+                    if disc and not pt.discrete:
+                        scaled = None
+                    elif disc:
+                        kp = _restore_d22(*_descriptor_to_ss(pre.ek, pre.ak, pre.bk, pre.ck,
+                                                             pre.dk, sc), d22)
+                        scaled = _gramian_scaling_discrete(P, base, make_ss(*kp, P.dt),
+                                                           nmeas, ncon)
+                    else:
+                        a0 = np.linalg.solve(pre.ek, pre.ak)
+                        b0 = np.linalg.solve(pre.ek, pre.bk)
+                        scaled = _gramian_scaling(work, a0, b0, pre.ck, pre.dk)
+                except (np.linalg.LinAlgError, ValueError):
+                    scaled = None
+            cands += [(b, disc) for b in (scaled, base) if b is not None]
 
-        def run_lmi(b: Partition):
+        def run_lmi(b: Partition, disc: bool):
             alpha = 1.0
-            if not lmi_discrete and b.n:
+            if not disc and b.n:
                 # frequency normalisation s' = s / alpha (H-inf norm unchanged): eigenvalues
                 # of order one instead of up to 2/Ts
                 alpha = max(float(np.max(np.abs(np.linalg.eigvals(b.A)))), 1e-300)
                 ra = np.sqrt(alpha)
                 b = b.replace(A=b.A / alpha, B1=b.B1 / ra, B2=b.B2 / ra, C1=b.C1 / ra,
                               C2=b.C2 / ra)
-            return lmi_continuous(_scale_z(b, g0), solver=solver_name, gamma_tol=gamma_tol,
-                                  discrete=lmi_discrete, structure=structure), alpha
-
-        # the Gramian-scaled coordinates first; the plain (diagonally balanced) ones if
-        # that fails or misses gamma_tol (measured on seeded random plants: either can be
-        # the better conditioned one); the better verified controller is kept
-        lo = alpha = None
-        err: Exception | None = None
-        for b in bases:
+            out = lmi_continuous(_scale_z(b, g0), solver=solver_name, gamma_tol=gamma_tol,
+                                 discrete=disc, structure=structure)
+            if not (disc and not pt.discrete):
+                return out, alpha, disc
+            # Tustin image of a continuous plant: the controller back in continuous time,
+            # judged by its norm on the continuous plant (the map is exact, but the
+            # controller's pole near z = -1 maps to a fast one, and D22 = P22(tw) returns)
             try:
-                cand = run_lmi(b)
-            except SolverError as exc:
-                err = exc
-                continue
-            if lo is None or cand[0].norm < lo.norm:
-                lo, alpha = cand
-            if lo.norm <= lo.gamma_opt * (1.0 + gamma_tol):
+                kc = bilinear_d2c(*_restore_d22(out.ak, out.bk, out.ck, out.dk, d22_tw), tw)
+            except (np.linalg.LinAlgError, ValueError):
+                raise SolverError("LMI controller has a pole at z = -1 of the Tustin image "
+                                  "(s = infinity)") from None
+            try:
+                # on P itself: with a high-gain controller, restoring D22 can be what fails
+                # (measured: D_K ~ 1e9, cond(I + D_K D22) = 3e9, closed loop unstable)
+                kp = make_ss(*_restore_d22(*kc, d22), 0)
+                nrm = hinf_norm(lft(P, kp, nmeas, ncon)) / g0
+            except (np.linalg.LinAlgError, ValueError, InputError):
+                nrm = np.inf
+            if not np.isfinite(nrm):
+                raise SolverError("LMI controller from the Tustin image does not stabilise "
+                                  "the continuous plant (rounding in the map back)")
+            return dc_replace(out, ak=kc[0], bk=kc[1], ck=kc[2], dk=kc[3], norm=nrm), 1.0, False
+
+        # per domain, the candidates in turn until one meets gamma_tol against its own
+        # elimination optimum; with domain="auto" both domains are solved (measured on
+        # seeded discrete plants: a continuous-domain optimum can itself be 3e-4 high while
+        # claiming success, so one domain cannot judge itself), the lower verified norm wins
+        lo = alpha = lmi_discrete = None
+        err: Exception | None = None
+        for disc in domains:
+            for b in [b for b, d in cands if d == disc]:
+                try:
+                    cand = run_lmi(b, disc)
+                except (SolverError, InfeasibleError) as exc:
+                    err = exc
+                    continue
+                if lo is None or cand[0].norm < lo.norm:
+                    lo, alpha, lmi_discrete = cand
+                if cand[0].norm <= cand[0].gamma_opt * (1.0 + gamma_tol):
+                    break
+            if not judge_all and lo is not None and lo.norm <= lo.gamma_opt * (1 + gamma_tol):
                 break
         if lo is None:
             raise err if err is not None else SolverError("LMI: no coordinates solved")
@@ -423,6 +529,15 @@ def hinfsyn(
             if cert2.ok:
                 K, cl, cert, claimed = K2, cl2, cert2, o2.gamma
                 break
+    if method == "riccati" and direct is not None and (not cert.ok or direct[2].norm < cert.norm):
+        # singular continuous plant: its Tustin image's discrete solution certified lower
+        # than the regularised continuous one (measured: either can be the lower one). No
+        # lower bound: the image keeps the zero of P12 at s = infinity, now at z = -1 on
+        # the unit circle, where the discrete Riccati tests reject levels falsely (measured:
+        # "lower bounds" 1.09 and 1.89 on a plant whose LMI design certifies 1.017)
+        K, cl, cert, od = direct
+        return _result(K, cl, cert, None, method, None, "converged", iters + od.iterations,
+                       t0)
     if not cert.ok:
         raise CertificateError(
             f"{method} controller failed verification: closed loop "
