@@ -70,15 +70,15 @@ def test_sb10dd_riccati(sb10dd) -> None:
     assert r.gamma_lower <= GAMMA_SB10DD * (1 + 1e-7)
 
 
-@pytest.mark.xfail(strict=False, reason="measured: the SB10DD optimum is approached with (R, S) "
-                   "growing without bound (nearly singular Riccati solution Y); LMI+Clarabel "
-                   "certifies 111.2974 at gamma_tol 1e-6 (3.8e-5 above gamma_opt; 3.2e-5 at "
-                   "1e-5; domain='discrete' 1.1e-5; the session before: 4.5e-4), not 1e-5. The "
-                   "continuous elimination optimum itself is 111.2955 (2e-5 high)")
-def test_sb10dd_lmi(sb10dd) -> None:
+@pytest.mark.parametrize("domain", ["auto", "continuous", "discrete"])
+def test_sb10dd_lmi(sb10dd, domain) -> None:
+    """Measured: 1.4e-6 (continuous), 1.8e-6 (discrete) above gamma_opt at gamma_tol 1e-6;
+    with Clarabel's default static regularisation (1e-8) the elimination optimum alone
+    stalled 2e-5..3e-5 high."""
     P, nm, nc = sb10dd
-    r = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-6)
+    r = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-6, domain=domain)
     _check_result(r, P, nm, nc)
+    assert r.status == "optimal"
     assert r.gamma == pytest.approx(GAMMA_SB10DD, rel=1e-5)
 
 
@@ -95,9 +95,10 @@ _ALLOWED = (SolverError, CertificateError)
 
 def _run_random(seeds) -> dict:
     stats = {"both": 0, "agree": 0, "worst": 0.0, "fail": {"lmi": [], "riccati": []},
-             "disagree": []}
+             "disagree": [], "regular": [0, 0]}
     for seed in seeds:
         P, nm, nc = random_plant(seed)
+        regular = (seed // 2) % 3 != 0  # the fixture's rule for singular=None
         got = {}
         for method in ("riccati", "lmi"):
             try:
@@ -111,35 +112,66 @@ def _run_random(seeds) -> dict:
             stats["both"] += 1
             rel = abs(got["lmi"] - got["riccati"]) / max(min(got.values()), 1e-8)
             stats["worst"] = max(stats["worst"], rel)
-            if rel <= 1e-4 or abs(got["lmi"] - got["riccati"]) <= 1e-8:
+            ok = rel <= 1e-4 or abs(got["lmi"] - got["riccati"]) <= 1e-8
+            stats["regular"][0] += regular
+            stats["regular"][1] += regular and ok
+            if ok:
                 stats["agree"] += 1
             else:
                 stats["disagree"].append((seed, got["riccati"], got["lmi"]))
     return stats
 
 
-def test_random_plants_certified_default() -> None:
+@pytest.fixture(scope="module")
+def random40() -> dict:
+    """Seeds 0-39, both methods (run once for the two tests below)."""
+    return _run_random(range(40))
+
+
+def test_random_plants_certified_default(random40) -> None:
     """40 plants: every returned controller certified, failures only documented errors."""
-    stats = _run_random(range(40))
-    print(stats)
-    assert stats["both"] > 0
+    print(random40)
+    assert random40["both"] >= 38
 
 
-@pytest.mark.xfail(strict=False, reason="measured on seeds 0-199: both methods returned on "
-                   "194, agreeing within 1e-4 on 164 (regular plants: 120 of 132); the LMI is "
-                   "higher on the other 30 (median 9e-4, 3 above 1e-2), mostly singular plants "
-                   "whose optimum lies at infinity in (R, S); LMI SolverError on 4, Riccati "
-                   "InfeasibleError on 2 singular plants")
-def test_random_plants_agreement_default() -> None:
-    stats = _run_random(range(40))
+@pytest.mark.xfail(strict=False, reason="measured: seed 30 (continuous, D12 = 0) disagrees, "
+                   "LMI 1.8e-4 above Riccati. On seeds 0-199 both methods return on 196 and "
+                   "agree within 1e-4 on 191: all 132 regular plants, 59 of 64 singular ones; "
+                   "the other 5 are D12 = 0 continuous plants whose infimum needs unbounded "
+                   "gain (LMI 1.1e-4..5.8e-4 high on 4, Riccati 2.3e-3 high on 1); LMI "
+                   "SolverError on 2, Riccati InfeasibleError on 2, all singular")
+def test_random_plants_agreement_default(random40) -> None:
+    stats = random40
     assert not stats["disagree"] and not stats["fail"]["lmi"] and not stats["fail"]["riccati"]
+
+
+@pytest.mark.parametrize("seed", [24, 48, 84])
+def test_singular_continuous_via_tustin(seed) -> None:
+    """D12 = 0 continuous plants (infimum not attained: unbounded gain). Posed on the Tustin
+    image the LMI agrees with Riccati within 1e-4 (measured 2e-5, 4e-7, 4e-6; in continuous
+    time the LMI was 5e-4..2.7e-3 high)."""
+    P, nm, nc = random_plant(seed)
+    assert not np.any(np.asarray(P.D)[: P.noutputs - nm, P.ninputs - nc:])  # D12 = 0
+    rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
+    rl = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
+    for r in (rr, rl):
+        _check_result(r, P, nm, nc)
+    assert rl.gamma == pytest.approx(rr.gamma, rel=1e-4)
+    rc = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5, domain="continuous")
+    _check_result(rc, P, nm, nc)
+    assert rl.gamma <= rc.gamma * (1 + 1e-9)
 
 
 @pytest.mark.slow
 def test_random_plants_200() -> None:
+    """Issue 5, criterion 2 on seeds 0-199: every returned controller certified, failures
+    only documented exceptions; every regular plant solved by both methods and agreeing
+    within 1e-4 (measured 132 of 132). Singular plants (D12 = 0): measured 59 of 64 agree,
+    a regression guard at 57."""
     stats = _run_random(range(200))
     print(stats)
-    assert stats["both"] > 0
+    assert stats["regular"][0] == 132 and stats["regular"][1] == 132
+    assert stats["agree"] >= 132 + 57
 
 
 # ------------------------------------------------------------------------ flexible plant

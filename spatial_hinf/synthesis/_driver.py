@@ -5,7 +5,10 @@ Pipeline (both methods):
 1. validate ``P``, ``nmeas``, ``ncon`` and the options;
 2. discrete plants: exact bilinear map ``s = (2/Ts)(z - 1)/(z + 1)`` to continuous
    time (norm and stability preserved; it usually makes a ZOH plant's ``D12 = 0`` full
-   rank, DESIGN trap 3);
+   rank, DESIGN trap 3); the LMI is also posed in discrete time (``domain="auto"``).
+   Singular continuous plants (``D12``/``D21`` rank deficient) go the other way, to
+   their Tustin image ``s = tw (z - 1)/(z + 1)``, whose ``D12 = P12(tw)`` is generically
+   full rank;
 3. remove ``D22`` (design ``K0`` for ``D22 = 0``, then ``K = K0 (I + D22 K0)^{-1}``);
 4. scale the states (diagonal balancing; for the LMI additionally the controllability
    Gramian of a near-optimal Riccati closed loop, regularised 1e-6, DESIGN trap 7) and

@@ -55,8 +55,12 @@ class HinfResult:
         Certified achieved norm ``||F_l(P, K)||_inf`` (independently recomputed).
     gamma_lower : float or None
         Lower bound on the optimal gamma where the method provides one (Riccati: the
-        largest rejected bisection level; LMI: the elimination-LMI optimum, exact up to
-        the solver tolerance), else ``None``.
+        largest rejected level; LMI: the elimination-LMI optimum, a bound only up to the
+        solver's accuracy -- measured above the lower of the two methods' certified norms
+        on 25 of 92 seeded random plants, by up to 5e-5; Riccati: on 1 of 153, by
+        3.4e-6), else ``None`` (and never above ``gamma``). Riccati
+        designs on the Tustin image of a singular continuous plant carry none: the image
+        keeps P12's zero at infinity, on the unit circle, where rejections are unreliable.
     closed_loop : control.StateSpace
         ``F_l(P, K)`` from ``w`` to ``z``.
     method : str
