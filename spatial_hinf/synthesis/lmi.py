@@ -740,6 +740,17 @@ def lmi_continuous(
         su = np.ones(pt.B2.shape[1])
         sy = np.ones(pt.C2.shape[0])
         r, s, gopt, st1, it1 = _elimination(pt, solver, None, eps, discrete)
+    zs = 1.0  # z was divided by zs (the caller's normalisation missed gamma ~ 1)
+    if 0.0 < gopt and not 1e-2 <= gopt <= 1e2:
+        # measured: a coarse regularised Riccati level 4e4 times the optimum (singular
+        # plant) left gopt = 4e-4, and every centring LMI then failed; z / gopt instead
+        try:
+            pz = pt.replace(C1=pt.C1 / gopt, D11=pt.D11 / gopt, D12=pt.D12 / gopt)
+            r2, s2, g2, st2_, i2_ = _elimination(pz, solver, None, eps, discrete)
+            zs, pt, r, s, st1 = gopt, pz, r2, s2, st2_
+            gopt, it1 = g2, it1 + i2_
+        except (SolverError, InfeasibleError):
+            pass
     # self-balancing: re-pose the LMIs in the coordinates where the solver's own (R, S)
     # are equal and diagonal, and solve again, until the spread of (R, S) stops shrinking
     # (the controller maps y to u, so the plant's state coordinates do not enter it)
@@ -862,4 +873,5 @@ def lmi_continuous(
     dk = su[:, None] * dk * sy[None, :]
     statuses = [st1, st2, st3]
     status = "optimal" if all(x == "optimal" for x in statuses) else "optimal_inaccurate"
-    return LmiOutcome(ak, bk, ck, dk, gk, gopt, status, it1 + it2 + it3, resid, nrm)
+    return LmiOutcome(ak, bk, ck, dk, gk * zs, gopt * zs, status, it1 + it2 + it3, resid,
+                      nrm * zs)
