@@ -411,15 +411,15 @@ def test_global_design_all_8_actuators(global_design, global_design_8):
     assert od.gamma == pytest.approx(d8.gamma, rel=1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "hinfsyn's certificate evaluates the full 82-state loop, whose rounding noise "
-    "(1.2e-4, ~1e-11 ||P11|| = 5e6) exceeds the optimum 2.28e-5: the verified discrete "
-    "Riccati controller is refused and the regularised bilinear fallback returns 1.04e6 "
-    "(synthesis/_driver.py _certify; feedforward._loop_norm reduces the loop exactly)"))
 def test_global_design_all_8_actuators_riccati(ws, truth_shapes, global_design_8):
+    """Through ``hinfsyn``: its certificate used the full 82-state loop, whose rounding
+    noise (1.2e-4, ~1e-11 ||P11|| = 5e6) exceeds the optimum 2.28e-5, so the verified
+    discrete Riccati controller was refused and a regularised fallback returned 1.04e6.
+    The plant-copy controller now certifies on the exact reduced loop (measured
+    2.2826794817e-05 against the fast path's 2.2826794818e-05)."""
     from spatial_hinf import design_global_feedforward
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # its dc_error
-        d = design_global_feedforward(ws.model(6), truth_shapes, ws.wafer, method="riccati")
+    d = design_global_feedforward(ws.model(6), truth_shapes, ws.wafer, method="riccati")
+    assert d.certificate.ok and d.status == "converged"
     assert d.gamma == pytest.approx(global_design_8.gamma, rel=1e-4)
+    assert d.dc_error < 1e-4

@@ -251,15 +251,24 @@ def lft(P: control.StateSpace, K: Any, nmeas: int, ncon: int) -> control.StateSp
 # --------------------------------------------------------------------------------------
 
 
+def controller_to(ak, bk, ck, dk, t: np.ndarray):
+    """State transformation ``x^ = diag(t) x^~`` of a controller designed on a plant in the
+    coordinates ``x~`` (``x = diag(t) x~``): a plant-copy controller stays a copy of the
+    plant in ``x``; the transfer function is unchanged."""
+    return ak * t[:, None] / t[None, :], bk * t[:, None], ck / t[None, :], dk
+
+
 def similarity(pt: Partition, t: np.ndarray, ti: np.ndarray) -> Partition:
     """State transformation ``x = T x~`` (``ti`` = ``T^{-1}``)."""
     return pt.replace(A=ti @ pt.A @ t, B1=ti @ pt.B1, B2=ti @ pt.B2, C1=pt.C1 @ t, C2=pt.C2 @ t)
 
 
-def balance_states(pt: Partition) -> Partition:
-    """Diagonal state scaling balancing ``[[A, B], [C, 0]]`` (cf. MATLAB ``ssbal``)."""
+def balance_states(pt: Partition, with_scaling: bool = False) -> Any:
+    """Diagonal state scaling balancing ``[[A, B], [C, 0]]`` (cf. MATLAB ``ssbal``).
+
+    With ``with_scaling`` also return ``d`` of ``x = diag(d) x~``."""
     if pt.n == 0:
-        return pt
+        return (pt, np.ones(0)) if with_scaling else pt
     b = np.hstack([pt.B1, pt.B2])
     c = np.vstack([pt.C1, pt.C2])
     k = max(b.shape[1], c.shape[0])
@@ -269,7 +278,8 @@ def balance_states(pt: Partition) -> Partition:
     m[pt.n : pt.n + c.shape[0], : pt.n] = c
     _, (sc, _) = sla.matrix_balance(m, permute=False, separate=True)
     d = sc[: pt.n] / sc[pt.n :].mean() if k else sc[: pt.n]
-    return similarity(pt, np.diag(d), np.diag(1.0 / d))
+    out = similarity(pt, np.diag(d), np.diag(1.0 / d))
+    return (out, d) if with_scaling else out
 
 
 

@@ -35,6 +35,7 @@ from ._common import (
     bilinear_c2d,
     bilinear_d2c,
     bilinear_scale,
+    controller_to,
     lft,
     make_ss,
     partition,
@@ -185,13 +186,55 @@ def _restore_d22(ak, bk, ck, dk, d22):
     return (ak - bk @ d22 @ e @ ck, bk @ (np.eye(d22.shape[0]) - d22 @ e @ dk), e @ ck, e @ dk)
 
 
+def _copy_reduction(P, K, nmeas: int, ncon: int) -> control.StateSpace | None:
+    """The exact ``n``-state closed loop of a disturbance-feedforward plant-copy controller.
+
+    When ``D22 = 0``, ``D21`` is invertible, ``A_f = A - B1 D21^{-1} C2`` is stable and
+    ``K`` is (checked on the matrices, to 1e-10 relative) a copy of the plant in P's
+    coordinates driven by ``w^ = D21^{-1} (y - C2 x^)``, ``A_K = A_f + B2 C_K`` and
+    ``B_K = B1 D21^{-1} + B2 D_K``, the error ``x - x^`` obeys ``e' = A_f e``, uncontrollable
+    from ``w``: ``F_l(P, K) = (A + B2 (C_K + D_K C2), B1 + B2 D_K D21, C1 + D12 (C_K +
+    D_K C2), D11 + D12 D_K D21)`` exactly, with the closed-loop spectrum that of this
+    system and ``A_f``. Else ``None``. (The full loop's realisation can carry rounding
+    noise above the optimum: measured 1.2e-4 against 2.3e-5 on the 8-actuator
+    wafer-stage feedforward plant, ``||P11|| = 5e6``.)
+    """
+    pt = partition(P, nmeas, ncon)
+    di = disturbance_feedforward(pt)
+    if di is None or np.any(pt.D22) or not isinstance(K, control.StateSpace):
+        return None
+    ak, bk, ck, dk = (np.asarray(m, dtype=float) for m in (K.A, K.B, K.C, K.D))
+    if ak.shape != pt.A.shape:
+        return None
+    bf = pt.B1 @ di
+    af = pt.A - bf @ pt.C2
+
+    def rel(x, y, s):
+        return float(np.linalg.norm(x - y)) / max(s, 1e-300)
+
+    ra = rel(ak, af + pt.B2 @ ck, np.linalg.norm(af) + np.linalg.norm(pt.B2 @ ck))
+    rb = rel(bk, bf + pt.B2 @ dk, np.linalg.norm(bf) + np.linalg.norm(pt.B2 @ dk))
+    if max(ra, rb) >= 1e-10:
+        return None
+    cu = ck + dk @ pt.C2
+    return make_ss(pt.A + pt.B2 @ cu, pt.B1 + pt.B2 @ dk @ pt.D21, pt.C1 + pt.D12 @ cu,
+                   pt.D11 + pt.D12 @ dk @ pt.D21, P.dt)
+
+
 def _certify(P, K, nmeas, ncon, claimed: float, tol: float, resid: float | None):
     cl = lft(P, K, nmeas, ncon)
     disc = cl.dt not in (0, None, False)
-    a = np.asarray(cl.A, dtype=float)
-    sb = spectral_bound(a, disc)
+    red = _copy_reduction(P, K, nmeas, ncon)
+    if red is None:
+        sb = spectral_bound(np.asarray(cl.A, dtype=float), disc)
+    else:
+        # block-triangular in (x, x - x^): the spectrum of the reduction and of A_f
+        pt = partition(P, nmeas, ncon)
+        af = pt.A - pt.B1 @ disturbance_feedforward(pt) @ pt.C2
+        sb = max(spectral_bound(np.asarray(red.A, dtype=float), disc),
+                 spectral_bound(af, disc))
     stable = bool(sb < 1.0) if disc else bool(sb < 0.0)
-    norm = hinf_norm(cl) if stable else np.inf
+    norm = hinf_norm(cl if red is None else red) if stable else np.inf
     cert = Certificate(float(sb), stable, float(norm), float(claimed), float(tol), resid)
     return cl, cert
 
@@ -242,8 +285,10 @@ def hinfsyn(
         domain (exact; measured better conditioned on 10 kHz plants whose poles crowd
         ``z = 1``), in discrete time (DESIGN section 8 formulas; measured better where the
         bilinear image's ``D12 = P12(-1)`` is nearly singular), or, default ``"auto"``, the
-        continuous domain first and the discrete one if that misses ``gamma_tol`` (the
-        better verified controller is kept). Ignored for continuous plants.
+        continuous domain first and then the discrete one, the better verified
+        controller kept (with Clarabel; with other solvers ``"auto"`` is
+        ``"continuous"``). For continuous plants, ``"auto"`` and ``"discrete"`` pose
+        singular problems (``D12``/``D21`` rank deficient) on their Tustin image first.
 
     structure : {"auto", "general"}
         For ``method="lmi"``: ``"auto"`` detects disturbance-feedforward plants (``D21``
@@ -322,9 +367,10 @@ def hinfsyn(
         try:
             if any(rank_deficient(dpt)):
                 raise SolverError("singular in discrete time")
-            od = riccati_discrete(_balance(dpt.replace(D22=np.zeros_like(dpt.D22))),
-                                  gamma_tol=gamma_tol)
-            kd = _restore_d22(od.ak, od.bk, od.ck, od.dk, dpt.D22)
+            bal, tx = _balance(dpt.replace(D22=np.zeros_like(dpt.D22)), with_scaling=True)
+            od = riccati_discrete(bal, gamma_tol=gamma_tol)
+            # in P's state coordinates (a DF plant copy then certifies on the reduced loop)
+            kd = _restore_d22(*controller_to(od.ak, od.bk, od.ck, od.dk, tx), dpt.D22)
             if tw is not None:
                 kd = _restore_d22(*bilinear_d2c(*kd, tw), pt.D22)
             Kd = make_ss(*kd, P.dt)
@@ -374,8 +420,10 @@ def hinfsyn(
         domains = [False]
         judge_all = pt.discrete
         if pt.discrete:
+            # (with a first-order solver such as SCS, accurate to ~1e-4 and measured 20-35 s
+            # per plant, a second domain is not worth its time: "auto" is continuous then)
             domains = {"continuous": [False], "discrete": [True],
-                       "auto": [False, True]}[domain]
+                       "auto": [False, True] if solver_name == "CLARABEL" else [False]}[domain]
         elif domain != "continuous" and any(rank_deficient(work)):
             # singular continuous plant (e.g. D12 = 0): its infimum needs unbounded gain,
             # i.e. (R, S) and the controller LMI's X, Y grow without bound; the Tustin map

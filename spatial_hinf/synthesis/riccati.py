@@ -30,7 +30,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import InfeasibleError
-from ._common import Partition, balance_states
+from ._common import Partition, balance_states, controller_to
 
 __all__ = ["riccati_continuous", "riccati_discrete", "RiccatiOutcome", "DiscreteOutcome",
            "rank_deficient"]
@@ -979,10 +979,11 @@ def riccati_discrete(pt: Partition, *, gamma_tol: float = 1e-4,
         raise InfeasibleError("discrete D12/D21 rank deficient")
     tu = v12t.T / s12
     ty = (u21 / s21).T
-    pt = balance_states(pt.replace(B2=pt.B2 @ tu, D12=pt.D12 @ tu, C2=ty @ pt.C2,
-                                   D21=ty @ pt.D21))
+    pt, tx = balance_states(pt.replace(B2=pt.B2 @ tu, D12=pt.D12 @ tu, C2=ty @ pt.C2,
+                                       D21=ty @ pt.D21), with_scaling=True)
     if n:
         sc = _balance_system(pt.A, np.hstack([pt.B1, pt.B2]), np.vstack([pt.C1, pt.C2]))
+        tx = tx * sc  # x_caller = diag(tx) x_internal
         pt = pt.replace(A=pt.A * sc[None, :] / sc[:, None], B1=pt.B1 / sc[:, None],
                         B2=pt.B2 / sc[:, None], C1=pt.C1 * sc[None, :],
                         C2=pt.C2 * sc[None, :])
@@ -1034,6 +1035,7 @@ def riccati_discrete(pt: Partition, *, gamma_tol: float = 1e-4,
     nrm = hinf_norm(make_ss(*loop(best), pt.dt))
     if not np.isfinite(nrm):
         raise InfeasibleError("discrete Riccati iteration: best controller not stabilising")
-    ak, bk, ck, dk = best
+    # in the caller's state coordinates (a DF plant-copy controller stays a copy there)
+    ak, bk, ck, dk = controller_to(*best, tx)
     lo = float(lo) if lo is not None else None
     return DiscreteOutcome(ak, bk @ ty, tu @ ck, tu @ dk @ ty, float(nrm), lo, steps)
