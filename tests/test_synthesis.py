@@ -135,11 +135,12 @@ def test_random_plants_certified_default(random40) -> None:
 
 
 @pytest.mark.xfail(strict=False, reason="measured: seed 30 (continuous, D12 = 0) disagrees, "
-                   "LMI 1.8e-4 above Riccati. On seeds 0-199 both methods return on 196 and "
-                   "agree within 1e-4 on 191: all 132 regular plants, 59 of 64 singular ones; "
-                   "the other 5 are D12 = 0 continuous plants whose infimum needs unbounded "
-                   "gain (LMI 1.1e-4..5.8e-4 high on 4, Riccati 2.3e-3 high on 1); LMI "
-                   "SolverError on 2, Riccati InfeasibleError on 2, all singular")
+                   "LMI 1.8e-4 above Riccati. On seeds 0-199 both methods return on 197 and "
+                   "agree within 1e-4 on 192: all 132 regular plants, all 32 singular discrete "
+                   "ones, 28 of 33 singular continuous ones; the other 5 are D12 = 0 "
+                   "continuous plants whose infimum needs unbounded gain (LMI 1.1e-4..5.8e-4 "
+                   "high on 4, Riccati 1.0e-3 high on 1); LMI SolverError on 1, Riccati "
+                   "InfeasibleError on 2, all singular")
 def test_random_plants_agreement_default(random40) -> None:
     stats = random40
     assert not stats["disagree"] and not stats["fail"]["lmi"] and not stats["fail"]["riccati"]
@@ -166,7 +167,7 @@ def test_singular_continuous_via_tustin(seed) -> None:
 def test_random_plants_200() -> None:
     """Issue 5, criterion 2 on seeds 0-199: every returned controller certified, failures
     only documented exceptions; every regular plant solved by both methods and agreeing
-    within 1e-4 (measured 132 of 132). Singular plants (D12 = 0): measured 59 of 64 agree,
+    within 1e-4 (measured 132 of 132). Singular plants (D12 = 0): measured 60 of 65 agree,
     a regression guard at 57."""
     stats = _run_random(range(200))
     print(stats)

@@ -12,7 +12,9 @@ for any continuous or discrete ``control.StateSpace`` plant with two methods:
   from the change-of-variables LMI of Scherer, Gahinet & Chilali (1997); for
   disturbance-feedforward plants (``y`` measures the disturbance exactly, as the
   preview feedforward plant does) one Lyapunov matrix suffices
-  (``structure="auto"``, the default);
+  (``structure="auto"``, the default); a discrete plant's LMIs are solved both
+  in the exact bilinear continuous image and in discrete time, and a singular
+  continuous plant (e.g. ``D12 = 0``) on its Tustin image (``domain="auto"``);
 * ``method="riccati"`` -- the two-Riccati gamma-iteration of Glover & Doyle
   (1988), a bisection with a bounded number of steps.
 

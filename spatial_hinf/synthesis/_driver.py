@@ -362,23 +362,30 @@ def hinfsyn(
         # seeded D12 = 0 plants: the eps-regularised continuous solution was up to 2e-3
         # higher). Falls back to the (regularised) bilinear path if it fails or does not
         # certify.
-        tw = None if pt.discrete else _tustin_scale(work.A)
-        dpt = pt.replace(D22=np.zeros_like(pt.D22)) if tw is None else _to_discrete(work, tw)
-        try:
-            if any(rank_deficient(dpt)):
-                raise SolverError("singular in discrete time")
-            bal, tx = _balance(dpt.replace(D22=np.zeros_like(dpt.D22)), with_scaling=True)
-            od = riccati_discrete(bal, gamma_tol=gamma_tol)
-            # in P's state coordinates (a DF plant copy then certifies on the reduced loop)
-            kd = _restore_d22(*controller_to(od.ak, od.bk, od.ck, od.dk, tx), dpt.D22)
-            if tw is not None:
-                kd = _restore_d22(*bilinear_d2c(*kd, tw), pt.D22)
-            Kd = make_ss(*kd, P.dt)
-            cld, certd = _certify(P, Kd, nmeas, ncon, od.gamma, max(gamma_tol, 1e-6), None)
-            if certd.ok:
-                direct = (Kd, cld, certd, od)
-        except (InfeasibleError, SolverError, np.linalg.LinAlgError, ValueError):
-            direct = None
+        # (the Tustin image's result depends on the scale tw although the problem does not:
+        # measured on seeded D12 = 0 plants, 1.0155 to 1.89 over tw0 x 0.01..100; the
+        # best certified of four scales is kept, each a few ms)
+        tw0 = None if pt.discrete else _tustin_scale(work.A)
+        for tw in [None] if tw0 is None else [tw0 * f for f in (1.0, 0.3, 3.0, 10.0)]:
+            dpt = pt.replace(D22=np.zeros_like(pt.D22)) if tw is None else _to_discrete(work, tw)
+            try:
+                if any(rank_deficient(dpt)):
+                    raise SolverError("singular in discrete time")
+                bal, tx = _balance(dpt.replace(D22=np.zeros_like(dpt.D22)), with_scaling=True)
+                od = riccati_discrete(bal, gamma_tol=gamma_tol)
+                # in P's state coordinates (a DF plant copy then certifies on the reduced
+                # loop)
+                kd = _restore_d22(*controller_to(od.ak, od.bk, od.ck, od.dk, tx), dpt.D22)
+                if tw is not None:
+                    kd = _restore_d22(*bilinear_d2c(*kd, tw), pt.D22)
+                Kd = make_ss(*kd, P.dt)
+                cld, certd = _certify(P, Kd, nmeas, ncon, od.gamma, max(gamma_tol, 1e-6),
+                                      None)
+                if certd.ok and (direct is None or certd.norm < direct[2].norm):
+                    direct = (Kd, cld, certd, od)
+            except (InfeasibleError, SolverError, np.linalg.LinAlgError, ValueError):
+                pass
+        tw = tw0
     if direct is not None and tw is None:
         K, cl, cert, od = direct
         # discrete two-Riccati path (regular in discrete time)
@@ -418,7 +425,6 @@ def hinfsyn(
         # candidates are tried in turn until one verifiably meets gamma_tol and the best
         # verified controller is kept
         domains = [False]
-        judge_all = pt.discrete
         if pt.discrete:
             # (with a first-order solver such as SCS, accurate to ~1e-4 and measured 20-35 s
             # per plant, a second domain is not worth its time: "auto" is continuous then)
@@ -504,10 +510,16 @@ def hinfsyn(
                                   "the continuous plant (rounding in the map back)")
             return dc_replace(out, ak=kc[0], bk=kc[1], ck=kc[2], dk=kc[3], norm=nrm), 1.0, False
 
-        # per domain, the candidates in turn until one meets gamma_tol against its own
-        # elimination optimum; with domain="auto" both domains are solved (measured on
-        # seeded discrete plants: a continuous-domain optimum can itself be 3e-4 high while
-        # claiming success, so one domain cannot judge itself), the lower verified norm wins
+        # per domain, the candidates in turn until one is "good": its verified norm within
+        # gamma_tol above its own elimination optimum, and that optimum not above the norm
+        # (measured on seeded discrete plants: a continuous-domain optimum 1.6e-4 above a
+        # verified norm, itself 5e-5 above the discrete domain's result -- an optimum the
+        # solver missed cannot judge its own controller); the next domain only if no
+        # candidate was good, the lowest verified norm wins
+        def good(c) -> bool:
+            return bool(c.norm <= c.gamma_opt * (1.0 + gamma_tol)
+                        and c.gamma_opt <= c.norm * (1.0 + max(gamma_tol, 1e-6)))
+
         lo = alpha = lmi_discrete = None
         err: Exception | None = None
         for disc in domains:
@@ -519,9 +531,9 @@ def hinfsyn(
                     continue
                 if lo is None or cand[0].norm < lo.norm:
                     lo, alpha, lmi_discrete = cand
-                if cand[0].norm <= cand[0].gamma_opt * (1.0 + gamma_tol):
+                if good(cand[0]):
                     break
-            if not judge_all and lo is not None and lo.norm <= lo.gamma_opt * (1 + gamma_tol):
+            if lo is not None and good(lo):
                 break
         if lo is None:
             raise err if err is not None else SolverError("LMI: no coordinates solved")

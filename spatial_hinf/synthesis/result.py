@@ -57,7 +57,7 @@ class HinfResult:
         Lower bound on the optimal gamma where the method provides one (Riccati: the
         largest rejected level; LMI: the elimination-LMI optimum, a bound only up to the
         solver's accuracy -- measured above the lower of the two methods' certified norms
-        on 25 of 92 seeded random plants, by up to 5e-5; Riccati: on 1 of 153, by
+        on 27 of 95 seeded random plants, by up to 5e-5; Riccati: on 1 of 153, by
         3.4e-6), else ``None`` (and never above ``gamma``). Riccati
         designs on the Tustin image of a singular continuous plant carry none: the image
         keeps P12's zero at infinity, on the unit circle, where rejections are unreliable.
