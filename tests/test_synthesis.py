@@ -134,14 +134,10 @@ def test_random_plants_certified_default(random40) -> None:
     assert random40["both"] >= 38
 
 
-@pytest.mark.xfail(strict=False, reason="measured: seed 30 (continuous, D12 = 0) disagrees, "
-                   "LMI 1.8e-4 above Riccati. On seeds 0-199 both methods return on 197 and "
-                   "agree within 1e-4 on 192: all 132 regular plants, all 32 singular discrete "
-                   "ones, 28 of 33 singular continuous ones; the other 5 are D12 = 0 "
-                   "continuous plants whose infimum needs unbounded gain (LMI 1.1e-4..5.8e-4 "
-                   "high on 4, Riccati 1.0e-3 high on 1); LMI SolverError on 1, Riccati "
-                   "InfeasibleError on 2, all singular")
 def test_random_plants_agreement_default(random40) -> None:
+    """Seeds 0-39: both methods return and agree within 1e-4 on every plant (seed 30, a
+    D12 = 0 continuous plant, was the last to disagree: LMI 1.8e-4 high until the
+    homotopy retried a 2x step where the 4x one failed)."""
     stats = random40
     assert not stats["disagree"] and not stats["fail"]["lmi"] and not stats["fail"]["riccati"]
 
@@ -167,12 +163,15 @@ def test_singular_continuous_via_tustin(seed) -> None:
 def test_random_plants_200() -> None:
     """Issue 5, criterion 2 on seeds 0-199: every returned controller certified, failures
     only documented exceptions; every regular plant solved by both methods and agreeing
-    within 1e-4 (measured 132 of 132). Singular plants (D12 = 0): measured 60 of 65 agree,
-    a regression guard at 57."""
+    within 1e-4 (measured 132 of 132). Singular plants (D12 = 0): measured 61 of 65 agree
+    (all 32 discrete, 29 of 33 continuous), a regression guard at 59. Not met on seeds 72,
+    96, 138 (LMI 2.4e-4, 1.1e-4, 5.8e-4 high) and 90 (Riccati 1.0e-3 high): continuous
+    D12 = 0 plants whose infimum needs unbounded controller gain; LMI SolverError on 132,
+    Riccati InfeasibleError on 91 and 157 (documented failures, all singular)."""
     stats = _run_random(range(200))
     print(stats)
     assert stats["regular"][0] == 132 and stats["regular"][1] == 132
-    assert stats["agree"] >= 132 + 57
+    assert stats["agree"] >= 132 + 59
 
 
 # ------------------------------------------------------------------------ flexible plant

@@ -809,24 +809,27 @@ def lmi_continuous(
         d0, xv, yv = start
         nb = balanced_pair(cur, yv, xv, 0.0)
         start = None
-        if nb is None or d0 / 4.0 < 0.25 * gamma_tol:
+        if nb is None:
             break
-        g1 = gopt * (1.0 + d0 / 4.0)
-        try:
-            # balanced values sqrt(eig(Y X)); the next point may grow about 4x
-            sig = float(np.sqrt(np.max(np.abs(np.linalg.eigvals(yv @ xv)))))
-            ak, bk, ck, dk, tv, st3, i3, xv, yv = _cov_controller(nb, solver, g1,
-                                                                   4e2 * max(sig, 1.0),
-                                                                   discrete)
-        except (SolverError, InfeasibleError) as exc:
-            last = exc
-            break
-        it2 += i3
-        nrm = _closed_norm(nb, ak, bk, ck, dk)
-        if nrm <= g1 * (1.0 + 1e-6):
-            if nrm < best[8]:
-                best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
-            start, cur = (d0 / 4.0, xv, yv), nb
+        # balanced values sqrt(eig(Y X)); the next point may grow about 4x
+        sig = float(np.sqrt(np.max(np.abs(np.linalg.eigvals(yv @ xv)))))
+        for fac in (4.0, 2.0):  # a 2x smaller step where the 4x one fails
+            if d0 / fac < 0.25 * gamma_tol:
+                break
+            g1 = gopt * (1.0 + d0 / fac)
+            try:
+                ak, bk, ck, dk, tv, st3, i3, xn, yn = _cov_controller(
+                    nb, solver, g1, 4e2 * max(sig, 1.0), discrete)
+            except (SolverError, InfeasibleError) as exc:
+                last = exc
+                continue
+            it2 += i3
+            nrm = _closed_norm(nb, ak, bk, ck, dk)
+            if nrm <= g1 * (1.0 + 1e-6):
+                if nrm < best[8]:
+                    best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
+                start, cur = (d0 / fac, xn, yn), nb
+                break
     if best is None or best[8] > good:
         # controller LMI on the closed-loop Lyapunov matrix built from (R, S): first the
         # optimal (R, S), then centred ones at increasing back-offs (bounded); the
