@@ -167,7 +167,7 @@ def test_random_plants_200() -> None:
     (all 32 discrete, 29 of 33 continuous), a regression guard at 59. Not met on seeds 72,
     96, 138 (LMI 2.4e-4, 1.1e-4, 5.8e-4 high) and 90 (Riccati 1.0e-3 high): continuous
     D12 = 0 plants whose infimum needs unbounded controller gain; LMI SolverError on 132,
-    Riccati InfeasibleError on 91 and 157 (documented failures, all singular)."""
+    Riccati SolverError on 91 and 157 (documented failures, all singular)."""
     stats = _run_random(range(200))
     print(stats)
     assert stats["regular"][0] == 132 and stats["regular"][1] == 132
@@ -294,6 +294,26 @@ def test_bad_arguments(kwargs, match) -> None:
     opts = {k: v for k, v in kwargs.items() if k not in args}
     with pytest.raises(InputError, match=match):
         hinfsyn(P, args["nmeas"], args["ncon"], **opts)
+
+
+def test_numerical_infeasibility_is_a_solver_error(monkeypatch) -> None:
+    """Past the PBH tests a stabilising controller exists: a method that finds no admissible
+    level has failed numerically (measured: the Riccati iteration on seeded singular
+    discrete plants 91 and 157, which the LMI solves) and says so with a SolverError."""
+    import spatial_hinf.synthesis._driver as drv
+
+    P, nm, nc = random_plant(0)
+
+    def refuse(*args, **kwargs):
+        raise InfeasibleError("Riccati gamma-iteration found no admissible gamma up to 1e36; "
+                              "check stabilisability of (A, B2)")
+
+    monkeypatch.setattr(drv, "riccati_continuous", refuse)
+    monkeypatch.setattr(drv, "riccati_discrete", refuse)
+    with pytest.raises(SolverError, match="PBH tests pass") as info:
+        hinfsyn(P, nm, nc, method="riccati")
+    assert "check stabilisab" not in str(info.value)
+    assert hinfsyn(P, nm, nc, method="lmi").certificate.ok  # the problem is feasible
 
 
 def test_bad_plant() -> None:

@@ -307,9 +307,11 @@ def hinfsyn(
     InputError
         Bad plant, ``nmeas``, ``ncon``, ``method``, ``solver`` or ``gamma_tol``.
     InfeasibleError
-        No stabilising controller exists (the message points at the failing assumption).
+        No stabilising controller exists (the message points at the failing PBH test).
     SolverError
-        The numerical solver failed (status and what to try are in the message).
+        The numerical solver failed (status and what to try are in the message), including
+        a method that finds no admissible level although the PBH tests pass (measured: the
+        Riccati iteration on seeded singular discrete plants the LMI solves).
     CertificateError
         The controller failed independent verification (unstable closed loop or norm
         above the claimed bound).
@@ -340,12 +342,30 @@ def hinfsyn(
 
     from .assumptions import infeasibility_hint
 
-    # necessary conditions first (PBH): no stabilising controller exists otherwise, and an
-    # SDP solver tends to report a numerical failure instead of infeasibility. (Past this
-    # point the hint is empty, so a solver's InfeasibleError is passed on as it is.)
+    # the conditions first (PBH): a stabilising controller exists if and only if (A, B2) is
+    # stabilisable and (C2, A) detectable; an SDP solver tends to report a numerical
+    # failure instead of infeasibility, and a Riccati iteration infeasibility instead of a
+    # numerical failure
     hint = infeasibility_hint(P, nmeas, ncon)
     if hint:
         raise InfeasibleError(f"no internally stabilising controller exists: {hint}")
+    try:
+        return _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation,
+                           domain, structure, t0)
+    except InfeasibleError as exc:
+        # (A, B2) stabilisable and (C2, A) detectable: a stabilising controller exists, so a
+        # solver's "infeasible" past this point is a numerical failure, not infeasibility
+        why = str(exc).split("; check stabilisab")[0]  # (that advice does not apply here)
+        raise SolverError(
+            f"{method}: {why} -- but a stabilising controller exists (the PBH tests pass), so "
+            "this is a numerical failure of the method; try the other method, "
+            "domain='discrete'/'continuous' or a larger gamma_tol"
+        ) from exc
+
+
+def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, domain,
+                structure, t0) -> HinfResult:
+    """The body of :func:`hinfsyn` past validation and the PBH tests."""
     pt = partition(P, nmeas, ncon)
     ptc, sc = _to_continuous(pt)
     d22 = ptc.D22.copy()
