@@ -116,3 +116,27 @@ def test_df_gains_not_applied_outside_df_case() -> None:
     nab = np.eye(pt.D21.shape[1])
     assert ric._df_gains(pt.A, pt.B1, pt.C2, pt.D21, pt.B1, np.zeros((2, 2)), pt.D21) is None
     assert ric._df_gains(pt.A, pt.B1, pt.C2[:1], pt.D21[:1], pt.B1, nab[:, :1], nab[:1]) is None
+
+
+def test_riccati_controller_is_a_plant_copy_in_callers_coordinates() -> None:
+    """``riccati_discrete`` balances the plant internally; its controller is returned in the
+    caller's state coordinates, where the DF controller is a copy of the plant driven by
+    ``w^ = D21^{-1} (y - C2 x^)`` (A_K = A - B1 D21^{-1} C2 + B2 C_K, B_K = B1 D21^{-1} +
+    B2 D_K). This is what lets ``hinfsyn`` certify on the exact reduced loop (measured
+    relative residuals 1.5e-16 and 1.9e-16; 0.98 when the controller came back in the
+    internal coordinates)."""
+    from spatial_hinf.synthesis._common import partition
+    from spatial_hinf.synthesis.riccati import riccati_discrete
+
+    P = _plant()
+    pt = partition(P.sys, P.nmeas, P.ncon)
+    od = riccati_discrete(pt, gamma_tol=1e-4)
+    di = np.linalg.inv(pt.D21)
+    af = pt.A - pt.B1 @ di @ pt.C2
+    ra = np.linalg.norm(od.ak - af - pt.B2 @ od.ck) / (np.linalg.norm(af)
+                                                       + np.linalg.norm(pt.B2 @ od.ck))
+    rb = np.linalg.norm(od.bk - pt.B1 @ di - pt.B2 @ od.dk) / (
+        np.linalg.norm(pt.B1 @ di) + np.linalg.norm(pt.B2 @ od.dk))
+    assert max(ra, rb) < 1e-10
+    r = hinfsyn(P.sys, P.nmeas, P.ncon, method="riccati")
+    assert r.gamma == pytest.approx(od.gamma, rel=1e-6)
