@@ -454,9 +454,9 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
             # singular continuous plant (e.g. D12 = 0): its infimum needs unbounded gain,
             # i.e. (R, S) and the controller LMI's X, Y grow without bound; the Tustin map
             # s = tw (z - 1)/(z + 1) (exact, norm preserving) gives a discrete problem
-            # whose D12 = P12(tw) is generically full rank, with a bounded optimum
-            # (measured on seeded D12 = 0 plants: 1e-3 above the Riccati value in
-            # continuous time, within 1e-6 in discrete time); continuous as fallback
+            # whose D12 = P12(tw) is generically full rank (measured on the seeded D12 = 0
+            # plants 24, 48, 84: 5e-4..2.7e-3 above the Riccati value in continuous time,
+            # within 2e-5 on the Tustin image); continuous as fallback
             domains = [True, False]
         g0 = 1.0
         pre = None
