@@ -163,15 +163,15 @@ def test_singular_continuous_via_tustin(seed) -> None:
 def test_random_plants_200() -> None:
     """Issue 5, criterion 2 on seeds 0-199: every returned controller certified, failures
     only documented exceptions; every regular plant solved by both methods and agreeing
-    within 1e-4 (measured 132 of 132). Singular plants (D12 = 0): measured 61 of 65 agree
-    (all 32 discrete, 29 of 33 continuous), a regression guard at 59. Not met on seeds 72,
-    96, 138 (LMI 2.4e-4, 1.1e-4, 5.8e-4 high) and 90 (Riccati 1.0e-3 high): continuous
-    D12 = 0 plants whose infimum needs unbounded controller gain; LMI SolverError on 132,
-    Riccati SolverError on 91 and 157 (documented failures, all singular)."""
+    within 1e-4 (measured 132 of 132). Singular plants (D12 = 0): measured 64 of 65 agree
+    (all 32 discrete, 32 of 33 continuous), a regression guard at 62. Not met on seed 90, a
+    continuous D12 = 0 plant whose infimum needs unbounded controller gain: Riccati 2.0e-3
+    above the LMI. LMI SolverError on 132, Riccati SolverError on 91 and 157 (documented
+    failures, all singular)."""
     stats = _run_random(range(200))
     print(stats)
     assert stats["regular"][0] == 132 and stats["regular"][1] == 132
-    assert stats["agree"] >= 132 + 59
+    assert stats["agree"] >= 132 + 62
 
 
 # ------------------------------------------------------------------------ flexible plant

@@ -467,7 +467,20 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
             pass  # the LMI decides feasibility itself; only the preconditioning is lost
         if not np.isfinite(g0) or g0 <= 0:
             g0 = 1.0
-        cands: list[tuple[Partition, bool]] = []
+        pre2 = None
+        if not pt.discrete and domains[0]:
+            # singular continuous plant: z scale and Gramians of a closer design regularised
+            # less to the limit for the continuous fallback, and that z scale for a second
+            # Tustin candidate (measured on the seeded D12 = 0 plants 72, 96, 138: 4.6e-5,
+            # 5.2e-5, 1.1e-5 above Riccati, against 2.4e-4, 1.1e-4, 5.8e-4 from gamma_tol
+            # 1e-2 at eps = 1e-6 alone)
+            try:
+                pre2 = riccati_continuous(work, gamma_tol=1e-4, regularisation=1e-4)
+                if not (np.isfinite(pre2.gamma) and pre2.gamma > 0):
+                    pre2 = None
+            except (InfeasibleError, np.linalg.LinAlgError, ValueError):
+                pre2 = None
+        cands: list[tuple[Partition, bool, float]] = []  # (coordinates, discrete?, z scale)
         tw = d22_tw = None  # Tustin scale (and image's D22) of a continuous plant in discrete time
         for disc in domains:
             if disc and not pt.discrete:
@@ -480,7 +493,10 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
             else:
                 base = pt.replace(D22=np.zeros_like(pt.D22)) if disc else work
             scaled = None
-            if pre is not None:
+            gz, gp = g0, pre
+            if not disc and pre2 is not None:
+                gz, gp = pre2.gamma, pre2
+            if gp is not None:
                 try:
                     if disc and not pt.discrete:
                         scaled = None
@@ -490,14 +506,17 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
                         scaled = _gramian_scaling_discrete(P, base, make_ss(*kp, P.dt),
                                                            nmeas, ncon)
                     else:
-                        a0 = np.linalg.solve(pre.ek, pre.ak)
-                        b0 = np.linalg.solve(pre.ek, pre.bk)
-                        scaled = _gramian_scaling(work, a0, b0, pre.ck, pre.dk)
+                        a0 = np.linalg.solve(gp.ek, gp.ak)
+                        b0 = np.linalg.solve(gp.ek, gp.bk)
+                        scaled = _gramian_scaling(work, a0, b0, gp.ck, gp.dk)
                 except (np.linalg.LinAlgError, ValueError):
                     scaled = None
-            cands += [(b, disc) for b in (scaled, base) if b is not None]
+            cands += [(b, disc, gz) for b in (scaled, base) if b is not None]
+            if disc and not pt.discrete and pre2 is not None:
+                cands.append((base, True, pre2.gamma))
 
-        def run_lmi(b: Partition, disc: bool):
+        def run_lmi(b: Partition, disc: bool, gz: float):
+            """LMI on ``b`` with z / gz; the outcome's levels back in P's units."""
             alpha = 1.0
             if not disc and b.n:
                 # frequency normalisation s' = s / alpha (H-inf norm unchanged): eigenvalues
@@ -506,8 +525,10 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
                 ra = np.sqrt(alpha)
                 b = b.replace(A=b.A / alpha, B1=b.B1 / ra, B2=b.B2 / ra, C1=b.C1 / ra,
                               C2=b.C2 / ra)
-            out = lmi_continuous(_scale_z(b, g0), solver=solver_name, gamma_tol=gamma_tol,
+            out = lmi_continuous(_scale_z(b, gz), solver=solver_name, gamma_tol=gamma_tol,
                                  discrete=disc, structure=structure)
+            out = dc_replace(out, gamma=out.gamma * gz, gamma_opt=out.gamma_opt * gz,
+                             norm=out.norm * gz)
             if not (disc and not pt.discrete):
                 return out, alpha, disc
             # Tustin image of a continuous plant: the controller back in continuous time,
@@ -522,7 +543,7 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
                 # on P itself: with a high-gain controller, restoring D22 can be what fails
                 # (measured: D_K ~ 1e9, cond(I + D_K D22) = 3e9, closed loop unstable)
                 kp = make_ss(*_restore_d22(*kc, d22), 0)
-                nrm = hinf_norm(lft(P, kp, nmeas, ncon)) / g0
+                nrm = hinf_norm(lft(P, kp, nmeas, ncon))
             except (np.linalg.LinAlgError, ValueError, InputError):
                 nrm = np.inf
             if not np.isfinite(nrm):
@@ -543,9 +564,9 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
         lo = alpha = lmi_discrete = None
         err: Exception | None = None
         for disc in domains:
-            for b in [b for b, d in cands if d == disc]:
+            for b, gz in [(b, gz) for b, d, gz in cands if d == disc]:
                 try:
-                    cand = run_lmi(b, disc)
+                    cand = run_lmi(b, disc, gz)
                 except (SolverError, InfeasibleError) as exc:
                     err = exc
                     continue
@@ -560,8 +581,8 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
         ek = np.eye(lo.ak.shape[0])
         ra = np.sqrt(alpha)
         ak, bk, ck, dk = lo.ak * alpha, lo.bk * ra, lo.ck * ra, lo.dk
-        claimed = lo.gamma * g0
-        glow = lo.gamma_opt * g0
+        claimed = lo.gamma
+        glow = lo.gamma_opt
         status = lo.status
         iters = lo.iterations
         resid = lo.residual
