@@ -45,7 +45,14 @@ from .plant import (
     tracking_plant,
 )
 from .synthesis import hinf_norm, hinfsyn
-from .synthesis._common import bilinear_c2d, make_ss, spectral_bound, ss_data
+from .synthesis._common import (
+    bilinear_c2d,
+    make_ss,
+    partition,
+    plant_copy_loop,
+    spectral_bound,
+    ss_data,
+)
 from .synthesis.result import Certificate
 from .synthesis.riccati import WarmNorm, verified_level_search
 
@@ -743,21 +750,12 @@ def _loop_norm(plant: GeneralizedPlant, Q: control.StateSpace,
     computed on that. Otherwise on the full loop.
     """
     S = plant.sys
-    nw, nz = plant.n_w, plant.n_z
-    A, B, C, D = ss_data(S)
-    B1, B2, C1, D11, D12 = B[:, :nw], B[:, nw:], C[:nz], D[:nz, :nw], D[:nz, nw:]
-    C2, D21, D22 = C[nz:], D[nz:, :nw], D[nz:, nw:]
-    aq, bq, cq, dq = ss_data(Q)
-    structured = (np.all(C2 == 0) and np.all(D22 == 0) and D21.shape == (nw, nw)
-                  and np.array_equal(D21, np.eye(nw)) and aq.shape == A.shape)
-    if structured:
-        ra = np.linalg.norm(aq - A - B2 @ cq) / max(np.linalg.norm(A) + np.linalg.norm(
-            B2 @ cq), 1e-300)
-        rb = np.linalg.norm(bq - B1 - B2 @ dq) / max(np.linalg.norm(B1) + np.linalg.norm(
-            B2 @ dq), 1e-300)
-        if max(ra, rb) < 1e-10:
-            return hinf_norm(make_ss(aq, bq, C1 + D12 @ cq, D11 + D12 @ dq, S.dt))
-    return hinf_norm(cl)
+    pt = partition(S, plant.nmeas, plant.ncon)
+    structured = (np.all(pt.C2 == 0) and np.all(pt.D22 == 0)
+                  and pt.D21.shape == (plant.n_w, plant.n_w)
+                  and np.array_equal(pt.D21, np.eye(plant.n_w)))
+    red = plant_copy_loop(pt, pt.A, pt.B1, *ss_data(Q)) if structured else None
+    return hinf_norm(cl if red is None else make_ss(*red, S.dt))
 
 
 def _p11_scale(plant: GeneralizedPlant, npts: int = 400) -> float:

@@ -258,6 +258,35 @@ def controller_to(ak, bk, ck, dk, t: np.ndarray):
     return ak * t[:, None] / t[None, :], bk * t[:, None], ck / t[None, :], dk
 
 
+def plant_copy_loop(pt: Partition, af: np.ndarray, bf: np.ndarray, ak, bk, ck, dk,
+                    rtol: float = 1e-10) -> tuple[np.ndarray, ...] | None:
+    """The exact ``n``-state closed loop of a plant-copy controller, or ``None``.
+
+    ``K`` is a copy of the plant driven by its disturbance estimate when (checked on the
+    matrices, relative ``rtol``) ``A_K = A_f + B2 C_K`` and ``B_K = B_f + B2 D_K``, with
+    ``A_f = A - B_f C2`` and ``B_f = B1 D21^{-1}`` (disturbance feedforward; ``A_f = A``,
+    ``B_f = B1`` when ``y = w``). The error ``x - x^`` then obeys ``e' = A_f e``,
+    uncontrollable from ``w``, and ``F_l(P, K)`` (``D22 = 0``) is exactly
+    ``(A + B2 C_K + B2 D_K C2, B1 + B2 D_K D21, C1 + D12 C_K + D12 D_K C2, D11 + D12 D_K
+    D21)``, realised with the controller's own matrices as ``A_K + B_K C2`` and
+    ``B_K D21`` (for ``y = w``: ``A_K`` and ``B_K``); the closed-loop spectrum is that of
+    this system and of ``A_f``. The full loop's
+    realisation can carry rounding noise far above the norm (measured 1.2e-4 against
+    2.3e-5 on the 8-actuator wafer-stage feedforward plant, ``||P11|| = 5e6``).
+    """
+    if np.shape(ak) != pt.A.shape:
+        return None
+    b2 = pt.B2
+    ra = np.linalg.norm(ak - af - b2 @ ck) / max(
+        np.linalg.norm(af) + np.linalg.norm(b2 @ ck), 1e-300)
+    rb = np.linalg.norm(bk - bf - b2 @ dk) / max(
+        np.linalg.norm(bf) + np.linalg.norm(b2 @ dk), 1e-300)
+    if not max(ra, rb) < rtol:
+        return None
+    return (ak + bk @ pt.C2, bk @ pt.D21, pt.C1 + pt.D12 @ ck + pt.D12 @ dk @ pt.C2,
+            pt.D11 + pt.D12 @ dk @ pt.D21)
+
+
 def similarity(pt: Partition, t: np.ndarray, ti: np.ndarray) -> Partition:
     """State transformation ``x = T x~`` (``ti`` = ``T^{-1}``)."""
     return pt.replace(A=ti @ pt.A @ t, B1=ti @ pt.B1, B2=ti @ pt.B2, C1=pt.C1 @ t, C2=pt.C2 @ t)
@@ -280,7 +309,6 @@ def balance_states(pt: Partition, with_scaling: bool = False) -> Any:
     d = sc[: pt.n] / sc[pt.n :].mean() if k else sc[: pt.n]
     out = similarity(pt, np.diag(d), np.diag(1.0 / d))
     return (out, d) if with_scaling else out
-
 
 
 def balanced_pair(pt: Partition, wc: np.ndarray, wo: np.ndarray, reg: float) -> Partition | None:

@@ -39,7 +39,9 @@ from ._common import (
     lft,
     make_ss,
     partition,
+    plant_copy_loop,
     spectral_bound,
+    ss_data,
     validate_plant,
 )
 from ._common import balance_states as _balance
@@ -186,55 +188,24 @@ def _restore_d22(ak, bk, ck, dk, d22):
     return (ak - bk @ d22 @ e @ ck, bk @ (np.eye(d22.shape[0]) - d22 @ e @ dk), e @ ck, e @ dk)
 
 
-def _copy_reduction(P, K, nmeas: int, ncon: int) -> control.StateSpace | None:
-    """The exact ``n``-state closed loop of a disturbance-feedforward plant-copy controller.
-
-    When ``D22 = 0``, ``D21`` is invertible, ``A_f = A - B1 D21^{-1} C2`` is stable and
-    ``K`` is (checked on the matrices, to 1e-10 relative) a copy of the plant in P's
-    coordinates driven by ``w^ = D21^{-1} (y - C2 x^)``, ``A_K = A_f + B2 C_K`` and
-    ``B_K = B1 D21^{-1} + B2 D_K``, the error ``x - x^`` obeys ``e' = A_f e``, uncontrollable
-    from ``w``: ``F_l(P, K) = (A + B2 (C_K + D_K C2), B1 + B2 D_K D21, C1 + D12 (C_K +
-    D_K C2), D11 + D12 D_K D21)`` exactly, with the closed-loop spectrum that of this
-    system and ``A_f``. Else ``None``. (The full loop's realisation can carry rounding
-    noise above the optimum: measured 1.2e-4 against 2.3e-5 on the 8-actuator
-    wafer-stage feedforward plant, ``||P11|| = 5e6``.)
-    """
-    pt = partition(P, nmeas, ncon)
-    di = disturbance_feedforward(pt)
-    if di is None or np.any(pt.D22) or not isinstance(K, control.StateSpace):
-        return None
-    ak, bk, ck, dk = (np.asarray(m, dtype=float) for m in (K.A, K.B, K.C, K.D))
-    if ak.shape != pt.A.shape:
-        return None
-    bf = pt.B1 @ di
-    af = pt.A - bf @ pt.C2
-
-    def rel(x, y, s):
-        return float(np.linalg.norm(x - y)) / max(s, 1e-300)
-
-    ra = rel(ak, af + pt.B2 @ ck, np.linalg.norm(af) + np.linalg.norm(pt.B2 @ ck))
-    rb = rel(bk, bf + pt.B2 @ dk, np.linalg.norm(bf) + np.linalg.norm(pt.B2 @ dk))
-    if max(ra, rb) >= 1e-10:
-        return None
-    cu = ck + dk @ pt.C2
-    return make_ss(pt.A + pt.B2 @ cu, pt.B1 + pt.B2 @ dk @ pt.D21, pt.C1 + pt.D12 @ cu,
-                   pt.D11 + pt.D12 @ dk @ pt.D21, P.dt)
-
-
 def _certify(P, K, nmeas, ncon, claimed: float, tol: float, resid: float | None):
     cl = lft(P, K, nmeas, ncon)
     disc = cl.dt not in (0, None, False)
-    red = _copy_reduction(P, K, nmeas, ncon)
+    pt = partition(P, nmeas, ncon)
+    di = None if np.any(pt.D22) else disturbance_feedforward(pt)
+    red = None
+    if di is not None:
+        # a DF plant-copy controller (in P's coordinates): the exact n-state loop
+        bf = pt.B1 @ di
+        af = pt.A - bf @ pt.C2
+        red = plant_copy_loop(pt, af, bf, *ss_data(K))
     if red is None:
         sb = spectral_bound(np.asarray(cl.A, dtype=float), disc)
     else:
         # block-triangular in (x, x - x^): the spectrum of the reduction and of A_f
-        pt = partition(P, nmeas, ncon)
-        af = pt.A - pt.B1 @ disturbance_feedforward(pt) @ pt.C2
-        sb = max(spectral_bound(np.asarray(red.A, dtype=float), disc),
-                 spectral_bound(af, disc))
+        sb = max(spectral_bound(red[0], disc), spectral_bound(af, disc))
     stable = bool(sb < 1.0) if disc else bool(sb < 0.0)
-    norm = hinf_norm(cl if red is None else red) if stable else np.inf
+    norm = hinf_norm(cl if red is None else make_ss(*red, P.dt)) if stable else np.inf
     cert = Certificate(float(sb), stable, float(norm), float(claimed), float(tol), resid)
     return cl, cert
 
@@ -355,7 +326,8 @@ def hinfsyn(
     except InfeasibleError as exc:
         # (A, B2) stabilisable and (C2, A) detectable: a stabilising controller exists, so a
         # solver's "infeasible" past this point is a numerical failure, not infeasibility
-        why = str(exc).split("; check stabilisab")[0]  # (that advice does not apply here)
+        # (the methods' own advice, "; check stabilisability ...", does not apply here)
+        why = str(exc).split("; check stabilisab")[0]
         raise SolverError(
             f"{method}: {why} -- but a stabilising controller exists (the PBH tests pass), so "
             "this is a numerical failure of the method; try the other method, "
@@ -388,9 +360,9 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
         tw0 = None if pt.discrete else _tustin_scale(work.A)
         for tw in [None] if tw0 is None else [tw0 * f for f in (1.0, 0.3, 3.0, 10.0)]:
             dpt = pt.replace(D22=np.zeros_like(pt.D22)) if tw is None else _to_discrete(work, tw)
+            if any(rank_deficient(dpt)):
+                continue  # singular in discrete time too: the bilinear path below
             try:
-                if any(rank_deficient(dpt)):
-                    raise SolverError("singular in discrete time")
                 bal, tx = _balance(dpt.replace(D22=np.zeros_like(dpt.D22)), with_scaling=True)
                 od = riccati_discrete(bal, gamma_tol=gamma_tol)
                 # in P's state coordinates (a DF plant copy then certifies on the reduced
@@ -483,6 +455,7 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
         cands: list[tuple[Partition, bool, float]] = []  # (coordinates, discrete?, z scale)
         tw = d22_tw = None  # Tustin scale (and image's D22) of a continuous plant in discrete time
         for disc in domains:
+            scaled, gz, gp = None, g0, None
             if disc and not pt.discrete:
                 tw = _tustin_scale(work.A)
                 base = _balance(_to_discrete(work, tw))
@@ -490,27 +463,24 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
                 # D22 = 0 and restored before mapping back
                 d22_tw = base.D22
                 base = base.replace(D22=np.zeros_like(base.D22))
+            elif disc:
+                base = pt.replace(D22=np.zeros_like(pt.D22))
             else:
-                base = pt.replace(D22=np.zeros_like(pt.D22)) if disc else work
-            scaled = None
-            gz, gp = g0, pre
-            if not disc and pre2 is not None:
-                gz, gp = pre2.gamma, pre2
-            if gp is not None:
-                try:
-                    if disc and not pt.discrete:
-                        scaled = None
-                    elif disc:
-                        kp = _restore_d22(*_descriptor_to_ss(pre.ek, pre.ak, pre.bk, pre.ck,
-                                                             pre.dk, sc), d22)
-                        scaled = _gramian_scaling_discrete(P, base, make_ss(*kp, P.dt),
-                                                           nmeas, ncon)
-                    else:
-                        a0 = np.linalg.solve(gp.ek, gp.ak)
-                        b0 = np.linalg.solve(gp.ek, gp.bk)
-                        scaled = _gramian_scaling(work, a0, b0, gp.ck, gp.dk)
-                except (np.linalg.LinAlgError, ValueError):
-                    scaled = None
+                base = work
+                gp = pre if pre2 is None else pre2
+                gz = g0 if pre2 is None else pre2.gamma
+            try:
+                if disc and pt.discrete and pre is not None:
+                    kp = _restore_d22(*_descriptor_to_ss(pre.ek, pre.ak, pre.bk, pre.ck,
+                                                         pre.dk, sc), d22)
+                    scaled = _gramian_scaling_discrete(P, base, make_ss(*kp, P.dt), nmeas,
+                                                       ncon)
+                elif gp is not None:
+                    a0 = np.linalg.solve(gp.ek, gp.ak)
+                    b0 = np.linalg.solve(gp.ek, gp.bk)
+                    scaled = _gramian_scaling(work, a0, b0, gp.ck, gp.dk)
+            except (np.linalg.LinAlgError, ValueError):
+                scaled = None
             cands += [(b, disc, gz) for b in (scaled, base) if b is not None]
             if disc and not pt.discrete and pre2 is not None:
                 cands.append((base, True, pre2.gamma))

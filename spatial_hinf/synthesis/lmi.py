@@ -168,8 +168,8 @@ def _solve(prob: cp.Problem, solver: str, stage: str) -> tuple[str, int]:
     if not ok:
         if status.startswith("infeasible"):
             raise InfeasibleError(
-                f"{stage}: the LMI is {status} with {solver}; the plant may not be "
-                "stabilisable from u or detectable from y (see check_assumptions())"
+                f"{stage}: the LMI is {status} with {solver}; check stabilisability of "
+                "(A, B2) and detectability of (C2, A) with check_assumptions()"
             )
         raise SolverError(
             f"{stage}: {solver} returned status {status!r}; try another solver "

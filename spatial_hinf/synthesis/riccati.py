@@ -30,7 +30,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import InfeasibleError
-from ._common import Partition, balance_states, controller_to
+from ._common import Partition, balance_states, controller_to, plant_copy_loop
 
 __all__ = ["riccati_continuous", "riccati_discrete", "RiccatiOutcome", "DiscreteOutcome",
            "rank_deficient"]
@@ -1000,15 +1000,9 @@ def riccati_discrete(pt: Partition, *, gamma_tol: float = 1e-4,
     def loop(k):
         """Closed loop of ``k``: the exact ``n``-state DF reduction if it applies."""
         ak, bk, ck, dk = k
-        if df is not None:
-            af, bf = df
-            ra = np.linalg.norm(ak - af - b2 @ ck) / max(
-                np.linalg.norm(af) + np.linalg.norm(b2 @ ck), 1e-300)
-            rb = np.linalg.norm(bk - bf - b2 @ dk) / max(
-                np.linalg.norm(bf) + np.linalg.norm(b2 @ dk), 1e-300)
-            if max(ra, rb) < 1e-10:
-                return (a + b2 @ ck + b2 @ dk @ c2, b1 + b2 @ dk @ d21,
-                        c1 + d12 @ ck + d12 @ dk @ c2, d11 + d12 @ dk @ d21)
+        red = None if df is None else plant_copy_loop(pt, *df, ak, bk, ck, dk)
+        if red is not None:
+            return red
         return (np.block([[a + b2 @ dk @ c2, b2 @ ck], [bk @ c2, ak]]),
                 np.vstack([b1 + b2 @ dk @ d21, bk @ d21]),
                 np.hstack([c1 + d12 @ dk @ c2, d12 @ ck]), d11 + d12 @ dk @ d21)
