@@ -306,7 +306,15 @@ def balance_states(pt: Partition, with_scaling: bool = False) -> Any:
     m[: pt.n, pt.n : pt.n + b.shape[1]] = b
     m[pt.n : pt.n + c.shape[0], : pt.n] = c
     _, (sc, _) = sla.matrix_balance(m, permute=False, separate=True)
-    d = sc[: pt.n] / sc[pt.n :].mean() if k else sc[: pt.n]
+    # an input whose B column is numerically zero, or an output whose C row is, has an
+    # arbitrary scaling (LAPACK leaves exact zeros at 1; measured 1.3e8 for the rounding-
+    # level column of a regularised B1, which made B ~ 1e8, C ~ 1e-8 and the Riccati
+    # tests fail at every level): set to 1 like an exact zero before normalising
+    tiny = 1e-10 * max(float(np.max(np.abs(m))), 1e-300)
+    det = (np.max(np.abs(m[:, pt.n :]), axis=0) > tiny) & (
+        np.max(np.abs(m[pt.n :, :]), axis=1) > tiny)
+    sio = np.where(det, sc[pt.n :], 1.0)
+    d = sc[: pt.n] / sio.mean() if k else sc[: pt.n]
     out = similarity(pt, np.diag(d), np.diag(1.0 / d))
     return (out, d) if with_scaling else out
 
