@@ -434,6 +434,19 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
         pre = None
         try:
             pre = riccati_continuous(work, gamma_tol=1e-2, regularisation=regularisation)
+            if any(rank_deficient(work)):
+                # the eps-augmented optimum grows with eps: a level far above that of a
+                # 100x larger eps is a numerically false rejection of the small eps
+                # (measured on a seeded D21-singular discrete plant: 390 at eps = 1e-6,
+                # 28.5 at 1e-4 and above, optimum 28.415; as z scale and Gramians it
+                # cost the LMI 5e-3)
+                try:
+                    pb = riccati_continuous(work, gamma_tol=1e-2,
+                                            regularisation=1e2 * regularisation)
+                    if pb.gamma * 1.1 < pre.gamma:
+                        pre = pb
+                except (InfeasibleError, np.linalg.LinAlgError, ValueError):
+                    pass
             g0 = pre.gamma
         except (InfeasibleError, np.linalg.LinAlgError, ValueError):
             pass  # the LMI decides feasibility itself; only the preconditioning is lost
