@@ -159,19 +159,46 @@ def test_singular_continuous_via_tustin(seed) -> None:
     assert rl.gamma <= rc.gamma * (1 + 1e-9)
 
 
+@pytest.mark.parametrize("seed", [91, 157])
+def test_singular_discrete_d21_riccati(seed) -> None:
+    """Discrete D12 = D21 = 0 plants with fewer disturbances than measurements (D21 of the
+    bilinear image structurally rank deficient, so regularised). The regularised B1's
+    rounding-level column had made the state balancing scale B by ~1e8 and the Riccati
+    tests fail at every level (a SolverError before); now both methods agree within 1e-4
+    (measured 28.415027 vs 28.415149, 0.5129274 vs 0.5129269)."""
+    P, nm, nc = random_plant(seed)
+    assert P.ninputs - nc < nm  # m1 < p2
+    rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
+    rl = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
+    for r in (rr, rl):
+        _check_result(r, P, nm, nc)
+    assert rl.gamma == pytest.approx(rr.gamma, rel=1e-4)
+
+
+@pytest.mark.slow
+def test_singular_continuous_riccati_eps_scan() -> None:
+    """Seed 90 (continuous, D12 = 0; gamma_eps - gamma_inf ~ 36 eps, gain ~ 1/eps^2): the
+    eps scan with per-eps back-off certifies 1.015674 against the LMI's 1.015746 (7e-5;
+    the decade scan without back-off gave 1.019058, 3.3e-3 above)."""
+    P, nm, nc = random_plant(90)
+    rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
+    rl = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
+    for r in (rr, rl):
+        _check_result(r, P, nm, nc)
+    assert rl.gamma == pytest.approx(rr.gamma, rel=1e-4)
+
+
 @pytest.mark.slow
 def test_random_plants_200() -> None:
     """Issue 5, criterion 2 on seeds 0-199: every returned controller certified, failures
-    only documented exceptions; every regular plant solved by both methods and agreeing
-    within 1e-4 (measured 132 of 132). Singular plants (D12 = 0): measured 64 of 65 agree
-    (all 32 discrete, 32 of 33 continuous), a regression guard at 62. Not met on seed 90, a
-    continuous D12 = 0 plant whose infimum needs unbounded controller gain: Riccati 2.0e-3
-    above the LMI. LMI SolverError on 132, Riccati SolverError on 91 and 157 (documented
-    failures, all singular)."""
+    only documented exceptions, and wherever both methods return they agree within 1e-4
+    (or 1e-8 absolute for gamma ~ 0). Measured: both return on 199 and all 199 agree (all
+    132 regular, all 34 singular discrete, all 33 singular continuous that both solve);
+    the one failure is an LMI SolverError on seed 132 (continuous, D12 = 0)."""
     stats = _run_random(range(200))
     print(stats)
     assert stats["regular"][0] == 132 and stats["regular"][1] == 132
-    assert stats["agree"] >= 132 + 62
+    assert stats["agree"] == stats["both"] >= 197, stats["disagree"]
 
 
 # ------------------------------------------------------------------------ flexible plant

@@ -590,32 +590,49 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
         return K, cl, cert
 
     K, cl, cert = finish(ek, ak, bk, ck, dk, claimed, sc, d22)
+
+    def backed_off(reg: float, g: float):
+        """Central controllers at eps = ``reg`` above ``g``, a bounded number of back-offs.
+
+        Near the optimum the central controller is ill-conditioned (``E = I - YX/g^2``
+        nearly singular, or for a singular problem a gain ~ 1/eps^2 whose realisation
+        rounds): its recomputed norm can exceed its level (DESIGN trap 7). The first
+        certified one, or ``None``.
+        """
+        for bump in (10.0 * gamma_tol, 100.0 * gamma_tol, 1e-2):
+            try:
+                o2 = riccati_continuous(work, gamma_tol=gamma_tol, regularisation=reg,
+                                        gamma_fixed=g * (1.0 + bump))
+                K2, cl2, cert2 = finish(o2.ek, o2.ak, o2.bk, o2.ck, o2.dk, o2.gamma, sc, d22)
+            except (InfeasibleError, SolverError, np.linalg.LinAlgError, ValueError):
+                continue
+            if cert2.ok:
+                return K2, cl2, cert2, o2.gamma, o2.iterations
+        return None
+
+    if method == "riccati" and not cert.ok:
+        if (b := backed_off(regularisation, claimed)) is not None:
+            K, cl, cert, claimed, _ = b
     if method == "riccati" and status == "converged_regularised":
-        # singular problem: the eps-augmented optimum depends on eps; scan a bounded set of
-        # eps and keep the best *certified* controller (measured: a fixed eps = 1e-6 was
-        # up to 35 % above the LMI on singular continuous plants)
-        for reg in (1e-2, 1e-3, 1e-4, 1e-5, 1e-7, 1e-8):
+        # singular problem: the eps-augmented optimum depends on eps (measured on a seeded
+        # D12 = 0 plant: gamma_eps - gamma_inf ~ 36 eps, with a controller gain ~ 1/eps^2
+        # whose realisation rounds, so the central controller certifies only a little
+        # above its level); scan a bounded half-decade grid of eps, each backed off in
+        # gamma until it certifies, and keep the best *certified* controller (measured:
+        # a fixed eps = 1e-6 was up to 35 % above the LMI on singular continuous plants;
+        # the decade grid without back-offs 2.5e-3 above it on seed 90)
+        for reg in (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 3e-7, 1e-7, 1e-8):
             try:
                 o2 = riccati_continuous(work, gamma_tol=gamma_tol, regularisation=reg)
                 K2, cl2, cert2 = finish(o2.ek, o2.ak, o2.bk, o2.ck, o2.dk, o2.gamma, sc, d22)
             except (InfeasibleError, SolverError, np.linalg.LinAlgError, ValueError):
                 continue
-            if cert2.ok and (not cert.ok or cert2.norm < cert.norm):
-                K, cl, cert, claimed = K2, cl2, cert2, o2.gamma
-                iters += o2.iterations
-    if method == "riccati" and not cert.ok:
-        # near the optimum the central controller is ill-conditioned (E = I - YX/g^2
-        # nearly singular): back off in gamma, a bounded number of times (DESIGN trap 7)
-        for bump in (10.0 * gamma_tol, 100.0 * gamma_tol, 1e-2):
-            try:
-                o2 = riccati_continuous(work, gamma_tol=gamma_tol, regularisation=regularisation,
-                                        gamma_fixed=claimed * (1.0 + bump))
-            except InfeasibleError:
-                continue
-            K2, cl2, cert2 = finish(o2.ek, o2.ak, o2.bk, o2.ck, o2.dk, o2.gamma, sc, d22)
-            if cert2.ok:
-                K, cl, cert, claimed = K2, cl2, cert2, o2.gamma
-                break
+            c2, it2 = (K2, cl2, cert2, o2.gamma), o2.iterations
+            if not cert2.ok and (b := backed_off(reg, o2.gamma)) is not None:
+                c2, it2 = b[:4], o2.iterations + b[4]
+            if c2[2].ok and (not cert.ok or c2[2].norm < cert.norm):
+                K, cl, cert, claimed = c2
+                iters += it2
     if method == "riccati" and direct is not None and (not cert.ok or direct[2].norm < cert.norm):
         # singular continuous plant: its Tustin image's discrete solution certified lower
         # than the regularised continuous one (measured: either can be the lower one). No
