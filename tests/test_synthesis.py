@@ -325,8 +325,9 @@ def test_bad_arguments(kwargs, match) -> None:
 
 def test_numerical_infeasibility_is_a_solver_error(monkeypatch) -> None:
     """Past the PBH tests a stabilising controller exists: a method that finds no admissible
-    level has failed numerically (measured: the Riccati iteration on seeded singular
-    discrete plants 91 and 157, which the LMI solves) and says so with a SolverError."""
+    level has failed numerically (measured, before a balancing fix: the Riccati iteration
+    on seeded singular discrete plants 91 and 157, which the LMI solves) and says so with
+    a SolverError."""
     import spatial_hinf.synthesis._driver as drv
 
     P, nm, nc = random_plant(0)

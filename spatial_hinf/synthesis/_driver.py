@@ -620,7 +620,7 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
         # above its level); scan a bounded half-decade grid of eps, each backed off in
         # gamma until it certifies, and keep the best *certified* controller (measured:
         # a fixed eps = 1e-6 was up to 35 % above the LMI on singular continuous plants;
-        # the decade grid without back-offs 2.5e-3 above it on seed 90)
+        # the decade grid without back-offs 3.3e-3 above it on seed 90, 7e-5 now)
         for reg in (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 3e-7, 1e-7, 1e-8):
             try:
                 o2 = riccati_continuous(work, gamma_tol=gamma_tol, regularisation=reg)
