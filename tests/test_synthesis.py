@@ -159,6 +159,19 @@ def test_singular_continuous_via_tustin(seed) -> None:
     assert rl.gamma <= rc.gamma * (1 + 1e-9)
 
 
+def test_lmi_rebalancing_follows_gamma() -> None:
+    """Seed 392 (continuous, regular; square D12 and D21, singular Riccati X and Y): the
+    optimal (R, S) lie at infinity, so the self-balanced re-solves lower gamma while the
+    spread grows. Stopping at the first growth left the LMI 2.2e-4 above Riccati;
+    following gamma, measured 2.8e-6."""
+    P, nm, nc = random_plant(392)
+    rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
+    rl = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
+    for r in (rr, rl):
+        _check_result(r, P, nm, nc)
+    assert rl.gamma == pytest.approx(rr.gamma, rel=1e-4)
+
+
 @pytest.mark.parametrize("seed", [91, 157])
 def test_singular_discrete_d21_riccati(seed) -> None:
     """Discrete D12 = D21 = 0 plants with fewer disturbances than measurements (D21 of the

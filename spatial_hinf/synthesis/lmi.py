@@ -14,7 +14,8 @@ General (output-feedback) plants, :func:`lmi_continuous`:
        [[R, I], [I, S]] >= 0,     N12 = ker [B2^T D12^T],   N21 = ker [C2 D21];
 
    re-solved (at most ``max_rebalance`` times) in the state coordinates where the
-   previous ``(R, S)`` are equal and diagonal, while that lowers gamma and the spread;
+   previous ``(R, S)`` are equal and diagonal, while that lowers gamma and the spread,
+   then (at most as often again) while it lowers gamma alone;
 2. the controller at ``g1 = g (1 + delta)``, ``delta`` from ``gamma_tol / 2`` growing
    geometrically: the centred change-of-variables LMI (Scherer, Gahinet & Chilali 1997)
    with the controller by explicit formulas; if that misses ``gamma_tol``, also the
@@ -679,94 +680,15 @@ def lmi_df_discrete(pt: Partition, di: np.ndarray, *, solver: str = "CLARABEL",
     return replace(out, ck=su[:, None] * out.ck, dk=su[:, None] * out.dk)
 
 
-def lmi_continuous(
-    pt: Partition,
-    *,
-    solver: str = "CLARABEL",
-    gamma_tol: float = 1e-4,
-    eps: float = 1e-9,
-    discrete: bool = False,
-    max_rebalance: int = 3,
-    structure: str = "auto",
-) -> LmiOutcome:
-    """Elimination-form H-infinity LMI synthesis for a (well scaled) continuous plant.
+def _reconstruct(pt: Partition, r: np.ndarray, s: np.ndarray, gopt: float, st1: str,
+                 solver: str, gamma_tol: float, eps: float, discrete: bool,
+                 good: float) -> tuple[tuple | None, Exception | None, int, str]:
+    """The best verified controller from the elimination solution ``(R, S)`` at ``gopt``.
 
-    Parameters
-    ----------
-    pt : Partition
-        Continuous-time plant with ``D22 = 0``; should be scaled so that the optimal
-        gamma is of order one and the closed-loop Gramian is well conditioned.
-    solver : str
-        cvxpy SDP solver.
-    gamma_tol : float
-        Relative back-off ``delta = gamma_tol / 2`` of the centring step.
-    eps : float
-        Strictness margin of the elimination LMIs (measured: 0 instead of 1e-9 moved the
-        SB10DD result from 111.35 to 111.53 and did not rescue the 1e6-weight plant).
-    discrete : bool
-        Use the discrete-time bounded real lemma (DESIGN section 8 formulas) instead of
-        the continuous one; ``pt`` is then a discrete plant.
-    max_rebalance : int
-        Maximal number of re-solves in self-balanced coordinates (step 1 above).
-    structure : {"auto", "general"}
-        ``"auto"`` solves continuous disturbance-feedforward plants with one Lyapunov
-        matrix; ``"general"`` always uses the elimination LMIs.
-
-    Returns
-    -------
-    LmiOutcome
-
-    Raises
-    ------
-    SolverError, InfeasibleError
-        Mapped from the cvxpy status through :data:`STATUS_MAP`.
+    Step 2 of the module docstring; stops early once a controller reaches ``good``.
+    Returns ``(best, last error, iterations, centring status)``, ``best`` as
+    ``(ak, bk, ck, dk, level, residual, status, iterations, norm)`` or ``None``.
     """
-    if not discrete:
-        di = disturbance_feedforward(pt)
-        if di is not None and structure == "auto":
-            return _lmi_df(pt, di, solver, gamma_tol, eps)
-    # u and y scaling (the kernels are invariant; the controller matrices become O(1))
-    su = 1.0 / np.maximum(np.linalg.norm(np.vstack([pt.B2, pt.D12]), axis=0), 1e-300)
-    sy = 1.0 / np.maximum(np.linalg.norm(np.hstack([pt.C2, pt.D21]), axis=1), 1e-300)
-    pt0 = pt
-    pt = pt.replace(B2=pt.B2 * su, D12=pt.D12 * su, C2=sy[:, None] * pt.C2,
-                    D21=sy[:, None] * pt.D21)
-    try:
-        r, s, gopt, st1, it1 = _elimination(pt, solver, None, eps, discrete)
-    except SolverError:
-        # measured: on the 1e6-weight plant the u/y-scaled kernels made Clarabel fail while
-        # the unscaled ones did not (the kernels are the same subspaces)
-        pt = pt0
-        su = np.ones(pt.B2.shape[1])
-        sy = np.ones(pt.C2.shape[0])
-        r, s, gopt, st1, it1 = _elimination(pt, solver, None, eps, discrete)
-    zs = 1.0  # z was divided by zs (the caller's normalisation missed gamma ~ 1)
-    if 0.0 < gopt and not 1e-2 <= gopt <= 1e2:
-        # measured: a coarse regularised Riccati level 4e4 times the optimum (singular
-        # plant) left gopt = 4e-4, and every centring LMI then failed; z / gopt instead
-        try:
-            pz = pt.replace(C1=pt.C1 / gopt, D11=pt.D11 / gopt, D12=pt.D12 / gopt)
-            r2, s2, g2, st2_, i2_ = _elimination(pz, solver, None, eps, discrete)
-            zs, pt, r, s, st1 = gopt, pz, r2, s2, st2_
-            gopt, it1 = g2, it1 + i2_
-        except (SolverError, InfeasibleError):
-            pass
-    # self-balancing: re-pose the LMIs in the coordinates where the solver's own (R, S)
-    # are equal and diagonal, and solve again, until the spread of (R, S) stops shrinking
-    # (the controller maps y to u, so the plant's state coordinates do not enter it)
-    for _ in range(max_rebalance):
-        spread = _spread(r, s)
-        nb = balanced_pair(pt, r, s, 0.0)
-        if nb is None or spread < 1e2:
-            break
-        try:
-            r2, s2, g2, st2_, i2_ = _elimination(nb, solver, None, eps, discrete)
-        except (SolverError, InfeasibleError):
-            break
-        it1 += i2_
-        if _spread(r2, s2) >= spread or g2 > gopt:
-            break  # keep the coordinates that gave the lowest gamma
-        pt, r, s, gopt, st1 = nb, r2, s2, g2, st2_
     last: Exception | None = None
     it2 = 0
     st2 = st1
@@ -774,7 +696,6 @@ def lmi_continuous(
     # centring bound relative to the (balanced) solution's scale
     rs_bound = 1e2 * max(float(np.max(np.linalg.eigvalsh(r))),
                          float(np.max(np.linalg.eigvalsh(s))), 1.0)
-    good = gopt * (1.0 + max(gamma_tol, 1e-6))
     # centred change-of-variables LMI at gopt (1 + delta) (continuous or discrete), explicit
     # controller, accepted once its closed loop verifiably achieves the level;
     # delta grows geometrically (the solver's gopt may be slightly optimistic)
@@ -865,6 +786,139 @@ def lmi_continuous(
                 best = (*out, nrm)
             if best[8] <= good:
                 break
+    return best, last, it2, st2
+
+
+def lmi_continuous(
+    pt: Partition,
+    *,
+    solver: str = "CLARABEL",
+    gamma_tol: float = 1e-4,
+    eps: float = 1e-9,
+    discrete: bool = False,
+    max_rebalance: int = 3,
+    structure: str = "auto",
+) -> LmiOutcome:
+    """Elimination-form H-infinity LMI synthesis for a (well scaled) continuous plant.
+
+    Parameters
+    ----------
+    pt : Partition
+        Continuous-time plant with ``D22 = 0``; should be scaled so that the optimal
+        gamma is of order one and the closed-loop Gramian is well conditioned.
+    solver : str
+        cvxpy SDP solver.
+    gamma_tol : float
+        Relative back-off ``delta = gamma_tol / 2`` of the centring step.
+    eps : float
+        Strictness margin of the elimination LMIs (measured: 0 instead of 1e-9 moved the
+        SB10DD result from 111.35 to 111.53 and did not rescue the 1e6-weight plant).
+    discrete : bool
+        Use the discrete-time bounded real lemma (DESIGN section 8 formulas) instead of
+        the continuous one; ``pt`` is then a discrete plant.
+    max_rebalance : int
+        Maximal number of re-solves in self-balanced coordinates, per rule (step 1 above).
+    structure : {"auto", "general"}
+        ``"auto"`` solves continuous disturbance-feedforward plants with one Lyapunov
+        matrix; ``"general"`` always uses the elimination LMIs.
+
+    Returns
+    -------
+    LmiOutcome
+
+    Raises
+    ------
+    SolverError, InfeasibleError
+        Mapped from the cvxpy status through :data:`STATUS_MAP`.
+    """
+    if not discrete:
+        di = disturbance_feedforward(pt)
+        if di is not None and structure == "auto":
+            return _lmi_df(pt, di, solver, gamma_tol, eps)
+    # u and y scaling (the kernels are invariant; the controller matrices become O(1))
+    su = 1.0 / np.maximum(np.linalg.norm(np.vstack([pt.B2, pt.D12]), axis=0), 1e-300)
+    sy = 1.0 / np.maximum(np.linalg.norm(np.hstack([pt.C2, pt.D21]), axis=1), 1e-300)
+    pt0 = pt
+    pt = pt.replace(B2=pt.B2 * su, D12=pt.D12 * su, C2=sy[:, None] * pt.C2,
+                    D21=sy[:, None] * pt.D21)
+    try:
+        r, s, gopt, st1, it1 = _elimination(pt, solver, None, eps, discrete)
+    except SolverError:
+        # measured: on the 1e6-weight plant the u/y-scaled kernels made Clarabel fail while
+        # the unscaled ones did not (the kernels are the same subspaces)
+        pt = pt0
+        su = np.ones(pt.B2.shape[1])
+        sy = np.ones(pt.C2.shape[0])
+        r, s, gopt, st1, it1 = _elimination(pt, solver, None, eps, discrete)
+    zs = 1.0  # z was divided by zs (the caller's normalisation missed gamma ~ 1)
+    if 0.0 < gopt and not 1e-2 <= gopt <= 1e2:
+        # measured: a coarse regularised Riccati level 4e4 times the optimum (singular
+        # plant) left gopt = 4e-4, and every centring LMI then failed; z / gopt instead
+        try:
+            pz = pt.replace(C1=pt.C1 / gopt, D11=pt.D11 / gopt, D12=pt.D12 / gopt)
+            r2, s2, g2, st2_, i2_ = _elimination(pz, solver, None, eps, discrete)
+            zs, pt, r, s, st1 = gopt, pz, r2, s2, st2_
+            gopt, it1 = g2, it1 + i2_
+        except (SolverError, InfeasibleError):
+            pass
+    # self-balancing: re-pose the LMIs in the coordinates where the solver's own (R, S)
+    # are equal and diagonal, and solve again (the controller maps y to u, so the plant's
+    # state coordinates do not enter it). First while the spread of (R, S) shrinks; then,
+    # from there, while gamma falls: where the Riccati solutions are singular (e.g. square
+    # D12 and stable zeros of P12) the optimal (R, S) lie at infinity and their spread
+    # grows from step to step while gamma falls (measured on a seeded regular plant:
+    # 3.54991, 3.54855, 3.54852, 3.54850 against the Riccati optimum 3.54844; stopping at
+    # the first growth kept 2.2e-4). The controller is reconstructed in the last
+    # coordinates first and, if that misses, in the spread rule's (in which the
+    # reconstruction measured more robust).
+    def rebalanced(cur):
+        if _spread(cur[1], cur[2]) < 1e2:
+            return None
+        nb = balanced_pair(cur[0], cur[1], cur[2], 0.0)
+        if nb is None:
+            return None
+        try:
+            return (nb, *_elimination(nb, solver, None, eps, discrete))
+        except (SolverError, InfeasibleError):
+            return None
+
+    cur, nxt = (pt, r, s, gopt, st1), None
+    for _ in range(max_rebalance):
+        nxt = rebalanced(cur)
+        if nxt is None:
+            break
+        it1 += nxt[5]
+        if _spread(nxt[1], nxt[2]) >= _spread(cur[1], cur[2]) or nxt[3] > cur[3]:
+            break  # keep the coordinates that gave the lowest gamma
+        cur, nxt = nxt[:5], None
+    sets = [cur]
+    for k in range(max_rebalance if nxt is not None else 0):
+        if k:
+            nxt = rebalanced(cur)
+            if nxt is None:
+                break
+            it1 += nxt[5]
+        if not nxt[3] < cur[3] or (cur[4] == "optimal" and nxt[4] != "optimal"):
+            break
+        gain, cur = cur[3] - nxt[3], nxt[:5]
+        if gain <= 0.1 * gamma_tol * cur[3]:
+            break
+    if cur[3] < sets[0][3] * (1.0 - 0.5 * gamma_tol):
+        sets.insert(0, cur)
+    gopt = min(x[3] for x in sets)
+    good = gopt * (1.0 + max(gamma_tol, 1e-6))
+    best, last, it2, st2 = None, None, 0, st1
+    for pt_k, r_k, s_k, g_k, st_k in sets:
+        # (each set judged against its own optimum: the spread rule's as before)
+        b_k, last_k, i_k, st2_k = _reconstruct(pt_k, r_k, s_k, g_k, st_k, solver, gamma_tol,
+                                               eps, discrete,
+                                               g_k * (1.0 + max(gamma_tol, 1e-6)))
+        it2 += i_k
+        last = last_k if last_k is not None else last
+        if b_k is not None and (best is None or b_k[8] < best[8]):
+            best, st1, st2 = b_k, st_k, st2_k
+        if best is not None and best[8] <= good:
+            break
     if best is None:
         raise SolverError(
             f"controller reconstruction failed at back-offs up to 1e-2 ({last}); try "
