@@ -207,11 +207,26 @@ def test_random_plants_200() -> None:
     only documented exceptions, and wherever both methods return they agree within 1e-4
     (or 1e-8 absolute for gamma ~ 0). Measured: both return on 199 and all 199 agree (all
     132 regular, all 34 singular discrete, all 33 singular continuous that both solve);
-    the one failure is an LMI SolverError on seed 132 (continuous, D12 = 0)."""
+    the one failure is an LMI SolverError on seed 132 (continuous, D12 = D21 = 0)."""
     stats = _run_random(range(200))
     print(stats)
     assert stats["regular"][0] == 132 and stats["regular"][1] == 132
     assert stats["agree"] == stats["both"] >= 197, stats["disagree"]
+
+
+@pytest.mark.slow
+def test_random_plants_200_399() -> None:
+    """The same on seeds 200-399, a set the fixes were not developed on. Measured: both
+    return on 198 and 194 agree, all 133 regular among them. The 4 others are singular
+    plants whose infimum needs unbounded controller gain, the LMI 1.1e-4 to 4.4e-4 above
+    Riccati (seeds 204, 252, 270 continuous D12 = 0; 241 discrete D12 = D21 = 0): its
+    reconstruction stalls where the bounded X, Y of the change-of-variables LMI stop
+    growing. Failures: LMI SolverErrors on 202 (elimination) and 324 (reconstruction)."""
+    stats = _run_random(range(200, 400))
+    print(stats)
+    assert stats["regular"][1] == stats["regular"][0] >= 132
+    assert stats["agree"] >= 192, stats["disagree"]
+    assert all(abs(r - m) < 1e-3 * min(r, m) for _, r, m in stats["disagree"])
 
 
 # ------------------------------------------------------------------------ flexible plant
