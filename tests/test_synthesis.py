@@ -285,6 +285,32 @@ def test_status_map_keeps_inaccurate() -> None:
     assert not STATUS_MAP["infeasible"][1]
 
 
+def test_solve_keeps_a_usable_answer_when_the_retry_fails() -> None:
+    """lmi._solve: the low-regularisation settings give optimal_inaccurate, the retry with
+    Clarabel's defaults raises: the inaccurate answer is returned, not a SolverError (the
+    case the session-3 note left open)."""
+    import cvxpy as cp
+
+    from spatial_hinf.synthesis.lmi import _solve
+
+    x = cp.Variable()
+    calls = []
+
+    class Flaky(cp.Problem):
+        def solve(self, *args, **kwargs):
+            calls.append(kwargs)
+            if len(calls) == 2:
+                raise cp.error.SolverError("simulated failure of the retry")
+            out = super().solve(*args, **kwargs)
+            self._status = cp.OPTIMAL_INACCURATE
+            return out
+
+    prob = Flaky(cp.Minimize(x), [x >= 1.0])
+    status, _ = _solve(prob, "CLARABEL", "test LMI")
+    assert status == "optimal_inaccurate" and x.value == pytest.approx(1.0, abs=1e-6)
+    assert len(calls) == 3 and calls[2] == calls[0] != calls[1]
+
+
 # ------------------------------------------------------------------------ assumptions
 def test_check_assumptions_reports_pbh_evidence() -> None:
     a = np.diag([1.0, -2.0])

@@ -148,20 +148,37 @@ CLARABEL_SETTINGS: dict[str, float] = {"static_regularization_constant": 1e-11}
 
 
 def _solve(prob: cp.Problem, solver: str, stage: str) -> tuple[str, int]:
+    """Solve with the settings of :data:`CLARABEL_SETTINGS`, then the defaults.
+
+    The next settings are tried until one answer is ``optimal``. If a later attempt
+    raises or gives an unusable status after a usable (``optimal_inaccurate``) one, the
+    usable one is re-solved and returned (the solvers are deterministic).
+    """
     attempts = [CLARABEL_SETTINGS, {}] if solver == "CLARABEL" else [{}]
-    for k, opts in enumerate(attempts):
+    usable = None  # settings of the first usable, not optimal, answer
+    status, ok, error = "", False, None
+    for opts in attempts:
         try:
             prob.solve(solver=solver, **opts)
         except cp.error.SolverError as exc:
-            if k + 1 < len(attempts):
-                continue
-            raise SolverError(
-                f"{stage}: cvxpy solver {solver} failed ({exc}); try solver='SCS' or "
-                "'CLARABEL', or method='riccati'"
-            ) from None
+            error, ok = exc, False
+            continue
         status, ok = STATUS_MAP.get(prob.status, (str(prob.status), False))
-        if status == "optimal" or k + 1 == len(attempts):
+        if status == "optimal":
             break
+        if ok and usable is None:
+            usable = opts
+    if not ok and usable is not None:
+        try:
+            prob.solve(solver=solver, **usable)
+            status, ok = STATUS_MAP.get(prob.status, (str(prob.status), False))
+        except cp.error.SolverError as exc:
+            error, ok = exc, False
+    if not ok and not status:
+        raise SolverError(
+            f"{stage}: cvxpy solver {solver} failed ({error}); try solver='SCS' or "
+            "'CLARABEL', or method='riccati'"
+        ) from None
     it = 0
     stats = getattr(prob, "solver_stats", None)
     if stats is not None and stats.num_iters is not None:
