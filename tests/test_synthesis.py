@@ -172,6 +172,28 @@ def test_lmi_rebalancing_follows_gamma() -> None:
     assert rl.gamma == pytest.approx(rr.gamma, rel=1e-4)
 
 
+def test_df_certificate_is_the_returned_controllers() -> None:
+    """Seed 377 (discrete, disturbance feedforward, A_f with a pole at 0.987): Riccati's
+    controller came back a plant copy to 3.4e-11, certified on the exact reduced loop at
+    0.09725724, while its full loop has norm 0.09725737 (a dense sweep agrees): a false
+    certificate by 1.3e-6. The controller is now returned snapped to the exact copy, whose
+    full loop matches the certificate."""
+    from spatial_hinf.synthesis._common import partition, ss_data
+    from spatial_hinf.synthesis.lmi import disturbance_feedforward
+
+    P, nm, nc = random_plant(377)
+    pt = partition(P, nm, nc)
+    di = disturbance_feedforward(pt)
+    assert di is not None
+    r = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
+    _check_result(r, P, nm, nc)  # full-loop norm == certified gamma to 1e-7
+    ak, bk, ck, dk = ss_data(r.K)
+    bf = pt.B1 @ di
+    af = pt.A - bf @ pt.C2
+    assert np.linalg.norm(ak - af - pt.B2 @ ck) <= 1e-14 * np.linalg.norm(af)
+    assert np.linalg.norm(bk - bf - pt.B2 @ dk) <= 1e-14 * np.linalg.norm(bf)
+
+
 @pytest.mark.parametrize("seed", [91, 157])
 def test_singular_discrete_d21_riccati(seed) -> None:
     """Discrete D12 = D21 = 0 plants with fewer disturbances than measurements (D21 of the

@@ -189,16 +189,36 @@ def _restore_d22(ak, bk, ck, dk, d22):
 
 
 def _certify(P, K, nmeas, ncon, claimed: float, tol: float, resid: float | None):
-    cl = lft(P, K, nmeas, ncon)
-    disc = cl.dt not in (0, None, False)
+    """The controller to return, its closed loop and its certificate.
+
+    A disturbance-feedforward plant-copy controller (in P's coordinates, a copy to
+    ``plant_copy_loop``'s tolerance) is certified on the exact reduced loop. The
+    reduction holds for an exact copy only: the copy's error states ``x - x^`` are then
+    uncontrollable, but a copy to 3.4e-11 excites them (measured on a seeded plant whose
+    ``A_f`` has a pole at 0.987: the full loop's norm 1.3e-6 above the reduction's, by a
+    dense sweep too). So the controller is snapped to the exact copy ``A_K = A_f + B2
+    C_K``, ``B_K = B_f + B2 D_K``, and returned so if that certifies, else as it came.
+    """
     pt = partition(P, nmeas, ncon)
     di = None if np.any(pt.D22) else disturbance_feedforward(pt)
-    red = None
     if di is not None:
-        # a DF plant-copy controller (in P's coordinates): the exact n-state loop
         bf = pt.B1 @ di
         af = pt.A - bf @ pt.C2
-        red = plant_copy_loop(pt, af, bf, *ss_data(K))
+        ak, bk, ck, dk = ss_data(K)
+        if plant_copy_loop(pt, af, bf, ak, bk, ck, dk) is not None:
+            snapped = make_ss(af + pt.B2 @ ck, bf + pt.B2 @ dk, ck, dk, P.dt)
+            out = _certify_loop(P, snapped, nmeas, ncon, claimed, tol, resid, pt, af, bf)
+            if out[1].ok:
+                return snapped, *out
+        return K, *_certify_loop(P, K, nmeas, ncon, claimed, tol, resid, pt, af, bf)
+    return K, *_certify_loop(P, K, nmeas, ncon, claimed, tol, resid, pt, None, None)
+
+
+def _certify_loop(P, K, nmeas, ncon, claimed, tol, resid, pt, af, bf):
+    """Closed loop and certificate of ``K`` as it is (the reduction where it applies)."""
+    cl = lft(P, K, nmeas, ncon)
+    disc = cl.dt not in (0, None, False)
+    red = None if af is None else plant_copy_loop(pt, af, bf, *ss_data(K))
     if red is None:
         sb = spectral_bound(np.asarray(cl.A, dtype=float), disc)
     else:
@@ -374,8 +394,8 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
                 if tw is not None:
                     kd = _restore_d22(*bilinear_d2c(*kd, tw), pt.D22)
                 Kd = make_ss(*kd, P.dt)
-                cld, certd = _certify(P, Kd, nmeas, ncon, od.gamma, max(gamma_tol, 1e-6),
-                                      None)
+                Kd, cld, certd = _certify(P, Kd, nmeas, ncon, od.gamma,
+                                          max(gamma_tol, 1e-6), None)
                 if certd.ok and (direct is None or certd.norm < direct[2].norm):
                     direct = (Kd, cld, certd, od)
             except (InfeasibleError, SolverError, np.linalg.LinAlgError, ValueError):
@@ -589,8 +609,7 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
         # the bilinear map commutes with the constant D22 shift, so restore it last
         ak, bk, ck, dk = _restore_d22(ak, bk, ck, dk, d22_)
         K = make_ss(ak, bk, ck, dk, P.dt)
-        cl, cert = _certify(P, K, nmeas, ncon, claimed, max(gamma_tol, 1e-6), resid)
-        return K, cl, cert
+        return _certify(P, K, nmeas, ncon, claimed, max(gamma_tol, 1e-6), resid)
 
     K, cl, cert = finish(ek, ak, bk, ck, dk, claimed, sc, d22)
 
