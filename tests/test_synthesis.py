@@ -238,7 +238,8 @@ def test_random_plants_200() -> None:
 
 @pytest.mark.slow
 def test_random_plants_200_399() -> None:
-    """The same on seeds 200-399, a set the fixes were not developed on. Measured: both
+    """The same on seeds 200-399, first run after the seeds 0-199 fixes (190 of 198
+    agreed then; two later fixes came from it: seeds 392 and 377). Measured: both
     return on 198 and 194 agree, all 133 regular among them. The 4 others are singular
     plants whose infimum needs unbounded controller gain, the LMI 1.1e-4 to 4.4e-4 above
     Riccati (seeds 204, 252, 270 continuous D12 = 0; 241 discrete D12 = D21 = 0): its
