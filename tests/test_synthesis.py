@@ -239,16 +239,18 @@ def test_random_plants_200() -> None:
 @pytest.mark.slow
 def test_random_plants_200_399() -> None:
     """The same on seeds 200-399, first run after the seeds 0-199 fixes (190 of 198
-    agreed then; two later fixes came from it: seeds 392 and 377). Measured: both
-    return on 198 and 194 agree, all 133 regular among them. The 4 others are singular
-    plants whose infimum needs unbounded controller gain, the LMI 1.1e-4 to 4.4e-4 above
-    Riccati (seeds 204, 252, 270 continuous D12 = 0; 241 discrete D12 = D21 = 0): its
-    reconstruction stalls where the bounded X, Y of the change-of-variables LMI stop
-    growing. Failures: LMI SolverErrors on 202 (elimination) and 324 (reconstruction)."""
+    agreed then; three later fixes came from it: seeds 392, 377, and 204/270 for the
+    extra Tustin scales; seeds 400-599, run before and after that last one only, went
+    from 194 to 195 of 196). Measured: both return on 198 and 196 agree, all 133
+    regular among them. The 2 others are singular plants whose infimum needs unbounded
+    controller gain, the LMI 2.1e-4 and 4.4e-4 above Riccati (seed 252 continuous
+    D12 = 0, 241 discrete D12 = D21 = 0): its reconstruction stalls where the bounded
+    X, Y of the change-of-variables LMI stop growing. Failures: LMI SolverErrors on 202
+    (elimination) and 324 (reconstruction)."""
     stats = _run_random(range(200, 400))
     print(stats)
     assert stats["regular"][1] == stats["regular"][0] >= 132
-    assert stats["agree"] >= 192, stats["disagree"]
+    assert stats["agree"] >= 194, stats["disagree"]
     assert all(abs(r - m) < 1e-3 * min(r, m) for _, r, m in stats["disagree"])
 
 

@@ -100,6 +100,16 @@ def _to_discrete(pt: Partition, tw: float) -> Partition:
                      d[p1:, :m1], d[p1:, m1:], True)
 
 
+def _tustin_image(work: Partition, tw: float) -> tuple[Partition, tuple[float, np.ndarray]]:
+    """Balanced Tustin image with ``D22 = 0``, and ``(tw, D22)`` to map a controller back.
+
+    The image of a strictly proper ``P22`` has ``D22 = P22(tw) != 0``: designed for
+    ``D22 = 0`` and restored before mapping back.
+    """
+    base = _balance(_to_discrete(work, tw))
+    return base.replace(D22=np.zeros_like(base.D22)), (tw, base.D22)
+
+
 def _gramian_scaling(pt: Partition, ak, bk, ck, dk, reg: float = 1e-6) -> Partition | None:
     """Closed-loop balanced state coordinates of a near-optimal (Riccati) closed loop.
 
@@ -488,17 +498,14 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
                     pre2 = None
             except (InfeasibleError, np.linalg.LinAlgError, ValueError):
                 pre2 = None
-        cands: list[tuple[Partition, bool, float]] = []  # (coordinates, discrete?, z scale)
-        tw = d22_tw = None  # Tustin scale (and image's D22) of a continuous plant in discrete time
+        # (coordinates, discrete?, z scale, Tustin scale and image's D22 of a continuous
+        # plant posed in discrete time)
+        cands: list[tuple[Partition, bool, float, tuple | None]] = []
+        img = None
         for disc in domains:
             scaled, gz, gp = None, g0, None
             if disc and not pt.discrete:
-                tw = _tustin_scale(work.A)
-                base = _balance(_to_discrete(work, tw))
-                # the image of a strictly proper P22 has D22 = P22(tw) != 0: designed for
-                # D22 = 0 and restored before mapping back
-                d22_tw = base.D22
-                base = base.replace(D22=np.zeros_like(base.D22))
+                base, img = _tustin_image(work, _tustin_scale(work.A))
             elif disc:
                 base = pt.replace(D22=np.zeros_like(pt.D22))
             else:
@@ -517,11 +524,22 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
                     scaled = _gramian_scaling(work, a0, b0, gp.ck, gp.dk)
             except (np.linalg.LinAlgError, ValueError):
                 scaled = None
-            cands += [(b, disc, gz) for b in (scaled, base) if b is not None]
-            if disc and not pt.discrete and pre2 is not None:
-                cands.append((base, True, pre2.gamma))
+            cands += [(b, disc, gz, img if disc else None) for b in (scaled, base)
+                      if b is not None]
+            if disc and not pt.discrete:
+                if pre2 is not None:
+                    cands.append((base, True, pre2.gamma, img))
+                # other Tustin scales, tried only if none above is good (the image's
+                # result depends on tw although the problem does not; measured on the
+                # seeded D12 = 0 plants 204, 270: 1.1e-4, 1.2e-4 above Riccati with tw,
+                # 4.3e-5, 9.3e-5 with these; then on seeds 400-599, not used to choose
+                # them: 540 from 3.0e-4 to 1e-6, none worse; singular plants' LMI time
+                # +17 %)
+                for f in (10.0, 3.0):
+                    b_f, img_f = _tustin_image(work, img[0] * f)
+                    cands.append((b_f, True, g0, img_f))
 
-        def run_lmi(b: Partition, disc: bool, gz: float):
+        def run_lmi(b: Partition, disc: bool, gz: float, img: tuple | None):
             """LMI on ``b`` with z / gz; the outcome's levels back in P's units."""
             alpha = 1.0
             if not disc and b.n:
@@ -541,7 +559,8 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
             # judged by its norm on the continuous plant (the map is exact, but the
             # controller's pole near z = -1 maps to a fast one, and D22 = P22(tw) returns)
             try:
-                kc = bilinear_d2c(*_restore_d22(out.ak, out.bk, out.ck, out.dk, d22_tw), tw)
+                kc = bilinear_d2c(*_restore_d22(out.ak, out.bk, out.ck, out.dk, img[1]),
+                                  img[0])
             except (np.linalg.LinAlgError, ValueError):
                 raise SolverError("LMI controller has a pole at z = -1 of the Tustin image "
                                   "(s = infinity)") from None
@@ -570,9 +589,9 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
         lo = alpha = lmi_discrete = None
         err: Exception | None = None
         for disc in domains:
-            for b, gz in [(b, gz) for b, d, gz in cands if d == disc]:
+            for b, gz, img in [(b, gz, im) for b, d, gz, im in cands if d == disc]:
                 try:
-                    cand = run_lmi(b, disc, gz)
+                    cand = run_lmi(b, disc, gz, img)
                 except (SolverError, InfeasibleError) as exc:
                     err = exc
                     continue
