@@ -194,6 +194,27 @@ def test_df_certificate_is_the_returned_controllers() -> None:
     assert np.linalg.norm(bk - bf - pt.B2 @ dk) <= 1e-14 * np.linalg.norm(bf)
 
 
+def test_stiff_loop_is_not_certified() -> None:
+    """Seed 462 (continuous, D12 = 0): the Riccati design on the Tustin image came back
+    with a controller pole at -6e15 and D_K = 1.3e14. Its loop's norm was "certified" at
+    8.3296, while a dense sweep of the realisation gave 8.66 and the frequency responses
+    of plant and controller 10.15: nothing about that loop is computable in double
+    precision. Such loops now fail the certificate (pole ratio above MAX_POLE_RATIO), and
+    Riccati returns 8.3527788, the LMI's value to 2e-8."""
+    from spatial_hinf.synthesis.result import MAX_POLE_RATIO, Certificate
+
+    P, nm, nc = random_plant(462)
+    rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
+    rl = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
+    for r in (rr, rl):
+        _check_result(r, P, nm, nc)
+        assert r.certificate.pole_ratio is not None
+        assert r.certificate.pole_ratio <= MAX_POLE_RATIO
+    assert rl.gamma == pytest.approx(rr.gamma, rel=1e-4)
+    stiff = Certificate(-0.2, True, 8.33, 8.33, 1e-5, None, 2.3e15)
+    assert stiff.stable and not stiff.evaluable and not stiff.ok
+
+
 @pytest.mark.parametrize("seed", [91, 157])
 def test_singular_discrete_d21_riccati(seed) -> None:
     """Discrete D12 = D21 = 0 plants with fewer disturbances than measurements (D21 of the

@@ -54,7 +54,7 @@ from .lmi import (
     lmi_df_discrete,
 )
 from .norms import hinf_norm
-from .result import Certificate, HinfResult
+from .result import MAX_POLE_RATIO, Certificate, HinfResult
 from .riccati import _fi_gains, rank_deficient, riccati_continuous, riccati_discrete
 
 __all__ = ["hinfsyn"]
@@ -235,9 +235,21 @@ def _certify_loop(P, K, nmeas, ncon, claimed, tol, resid, pt, af, bf):
         # block-triangular in (x, x - x^): the spectrum of the reduction and of A_f
         sb = max(spectral_bound(red[0], disc), spectral_bound(af, disc))
     stable = bool(sb < 1.0) if disc else bool(sb < 0.0)
+    ratio = None if disc else _pole_ratio(P, cl if red is None else make_ss(*red, 0))
     norm = hinf_norm(cl if red is None else make_ss(*red, P.dt)) if stable else np.inf
-    cert = Certificate(float(sb), stable, float(norm), float(claimed), float(tol), resid)
+    cert = Certificate(float(sb), stable, float(norm), float(claimed), float(tol), resid,
+                       ratio)
     return cl, cert
+
+
+def _pole_ratio(P, cl) -> float | None:
+    """Largest pole modulus of the continuous loop ``cl`` over that of ``P``."""
+    ap = np.asarray(P.A, dtype=float)
+    acl = np.asarray(cl.A, dtype=float)
+    rp = float(np.max(np.abs(np.linalg.eigvals(ap)))) if ap.size else 0.0
+    if not rp > 0.0 or not acl.size:
+        return None
+    return float(np.max(np.abs(np.linalg.eigvals(acl)))) / rp
 
 
 def hinfsyn(
@@ -574,6 +586,10 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
             if not np.isfinite(nrm):
                 raise SolverError("LMI controller from the Tustin image does not stabilise "
                                   "the continuous plant (rounding in the map back)")
+            ratio = _pole_ratio(P, lft(P, kp, nmeas, ncon))
+            if ratio is not None and ratio > MAX_POLE_RATIO:
+                raise SolverError(f"LMI controller from the Tustin image: closed loop too "
+                                  f"stiff to evaluate (pole ratio {ratio:.3g})")
             return dc_replace(out, ak=kc[0], bk=kc[1], ck=kc[2], dk=kc[3], norm=nrm), 1.0, False
 
         # per domain, the candidates in turn until one is "good": its verified norm within
@@ -684,11 +700,13 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
         return _result(K, cl, cert, None, method, None, "converged", iters + od.iterations,
                        t0)
     if not cert.ok:
+        stiff = "" if cert.evaluable else (
+            f", too stiff to evaluate (pole ratio {cert.pole_ratio:.3g} > {MAX_POLE_RATIO:g})")
         raise CertificateError(
             f"{method} controller failed verification: closed loop "
             f"{'stable' if cert.stable else 'UNSTABLE'} (spectral bound {cert.spectral_bound:.6g}),"
-            f" recomputed norm {cert.norm:.8g} vs claimed {claimed:.8g} (tol {gamma_tol:g}); "
-            "try the other method, a different solver or a larger gamma_tol"
+            f" recomputed norm {cert.norm:.8g} vs claimed {claimed:.8g} (tol {gamma_tol:g})"
+            f"{stiff}; try the other method, a different solver or a larger gamma_tol"
         )
     return _result(K, cl, cert, glow, method, solver_name, status, iters, t0)
 

@@ -6,7 +6,14 @@ from dataclasses import dataclass
 
 import control
 
-__all__ = ["Certificate", "HinfResult"]
+__all__ = ["Certificate", "HinfResult", "MAX_POLE_RATIO"]
+
+#: Largest closed-loop to plant pole-modulus ratio a continuous-time certificate accepts.
+#: Measured: certified designs on seeded random plants reach 4e8; a Riccati controller
+#: from the Tustin image of a D12 = 0 plant had a pole at -6e15 (ratio 2e15), and its
+#: loop's "norm" came out 8.33 from the Hamiltonian, 8.66 from a dense sweep of the
+#: realisation and 10.15 from the frequency responses of plant and controller.
+MAX_POLE_RATIO = 1e10
 
 
 @dataclass(frozen=True)
@@ -28,6 +35,11 @@ class Certificate:
     lmi_residual : float or None
         Minimum eigenvalue margin of the controller bounded-real LMI (LMI method only;
         positive means strictly feasible).
+    pole_ratio : float or None
+        Continuous time: the closed loop's largest pole modulus over the plant's. Above
+        :data:`MAX_POLE_RATIO` the loop is too stiff for its norm to be evaluated to the
+        certificate's accuracy in double precision (relative rounding ~ 1e-16 times the
+        ratio), and the certificate fails. ``None`` for discrete loops.
     """
 
     spectral_bound: float
@@ -36,11 +48,18 @@ class Certificate:
     gamma_claimed: float
     tol: float
     lmi_residual: float | None = None
+    pole_ratio: float | None = None
+
+    @property
+    def evaluable(self) -> bool:
+        """True unless the closed loop is too stiff to evaluate (``pole_ratio``)."""
+        return self.pole_ratio is None or bool(self.pole_ratio <= MAX_POLE_RATIO)
 
     @property
     def ok(self) -> bool:
-        """True when the closed loop is stable and the norm bound holds."""
-        return bool(self.stable and self.norm <= self.gamma_claimed * (1.0 + self.tol))
+        """True when the closed loop is stable, evaluable and the norm bound holds."""
+        return bool(self.stable and self.evaluable
+                    and self.norm <= self.gamma_claimed * (1.0 + self.tol))
 
 
 @dataclass(frozen=True)
