@@ -275,6 +275,19 @@ def test_random_plants_200_399() -> None:
     assert all(abs(r - m) < 1e-3 * min(r, m) for _, r, m in stats["disagree"])
 
 
+@pytest.mark.slow
+def test_random_plants_400_599() -> None:
+    """Seeds 400-599, first run with the code of seeds 0-399 (194 of 196 agreed; 540 and
+    462 were then fixed: the extra Tustin scales, chosen on 204/270, and the stiff-loop
+    certificate, which found 462's Riccati "certificate" false). Measured: both return on
+    196 and all agree. Failures: LMI SolverErrors on 532, 572, 575 (regular; elimination
+    or reconstruction) and 534 (continuous, D12 = 0)."""
+    stats = _run_random(range(400, 600))
+    print(stats)
+    assert stats["regular"][1] == stats["regular"][0] >= 128
+    assert stats["agree"] == stats["both"] >= 194, stats["disagree"]
+
+
 # ------------------------------------------------------------------------ flexible plant
 @pytest.fixture(scope="module", params=["lowpass", "1e6"])
 def flexible(request):
