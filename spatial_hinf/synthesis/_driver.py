@@ -579,14 +579,14 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
             try:
                 # on P itself: with a high-gain controller, restoring D22 can be what fails
                 # (measured: D_K ~ 1e9, cond(I + D_K D22) = 3e9, closed loop unstable)
-                kp = make_ss(*_restore_d22(*kc, d22), 0)
-                nrm = hinf_norm(lft(P, kp, nmeas, ncon))
+                clt = lft(P, make_ss(*_restore_d22(*kc, d22), 0), nmeas, ncon)
+                nrm = hinf_norm(clt)
             except (np.linalg.LinAlgError, ValueError, InputError):
                 nrm = np.inf
             if not np.isfinite(nrm):
                 raise SolverError("LMI controller from the Tustin image does not stabilise "
                                   "the continuous plant (rounding in the map back)")
-            ratio = _pole_ratio(P, lft(P, kp, nmeas, ncon))
+            ratio = _pole_ratio(P, clt)
             if ratio is not None and ratio > MAX_POLE_RATIO:
                 raise SolverError(f"LMI controller from the Tustin image: closed loop too "
                                   f"stiff to evaluate (pole ratio {ratio:.3g})")
