@@ -93,6 +93,16 @@ def test_sb10dd_lmi_certified(sb10dd) -> None:
 _ALLOWED = (SolverError, CertificateError)
 
 
+def _both_agree(P, nm, nc) -> tuple[HinfResult, HinfResult]:
+    """Riccati and LMI designs at gamma_tol 1e-5, each fully checked, agreeing to 1e-4."""
+    rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
+    rl = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
+    for r in (rr, rl):
+        _check_result(r, P, nm, nc)
+    assert rl.gamma == pytest.approx(rr.gamma, rel=1e-4)
+    return rr, rl
+
+
 def _run_random(seeds) -> dict:
     stats = {"both": 0, "agree": 0, "worst": 0.0, "fail": {"lmi": [], "riccati": []},
              "disagree": [], "regular": [0, 0]}
@@ -149,11 +159,7 @@ def test_singular_continuous_via_tustin(seed) -> None:
     time the LMI was 5e-4..2.7e-3 high)."""
     P, nm, nc = random_plant(seed)
     assert not np.any(np.asarray(P.D)[: P.noutputs - nm, P.ninputs - nc:])  # D12 = 0
-    rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
-    rl = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
-    for r in (rr, rl):
-        _check_result(r, P, nm, nc)
-    assert rl.gamma == pytest.approx(rr.gamma, rel=1e-4)
+    _, rl = _both_agree(P, nm, nc)
     rc = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5, domain="continuous")
     _check_result(rc, P, nm, nc)
     assert rl.gamma <= rc.gamma * (1 + 1e-9)
@@ -165,11 +171,7 @@ def test_lmi_rebalancing_follows_gamma() -> None:
     spread grows. Stopping at the first growth left the LMI 2.2e-4 above Riccati;
     following gamma, measured 2.8e-6."""
     P, nm, nc = random_plant(392)
-    rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
-    rl = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
-    for r in (rr, rl):
-        _check_result(r, P, nm, nc)
-    assert rl.gamma == pytest.approx(rr.gamma, rel=1e-4)
+    _both_agree(P, nm, nc)
 
 
 def test_df_certificate_is_the_returned_controllers() -> None:
@@ -204,13 +206,9 @@ def test_stiff_loop_is_not_certified() -> None:
     from spatial_hinf.synthesis.result import MAX_POLE_RATIO, Certificate
 
     P, nm, nc = random_plant(462)
-    rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
-    rl = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
-    for r in (rr, rl):
-        _check_result(r, P, nm, nc)
+    for r in _both_agree(P, nm, nc):
         assert r.certificate.pole_ratio is not None
         assert r.certificate.pole_ratio <= MAX_POLE_RATIO
-    assert rl.gamma == pytest.approx(rr.gamma, rel=1e-4)
     stiff = Certificate(-0.2, True, 8.33, 8.33, 1e-5, None, 2.3e15)
     assert stiff.stable and not stiff.evaluable and not stiff.ok
 
@@ -224,11 +222,7 @@ def test_singular_discrete_d21_riccati(seed) -> None:
     (measured 28.415027 vs 28.415149, 0.5129274 vs 0.5129269)."""
     P, nm, nc = random_plant(seed)
     assert P.ninputs - nc < nm  # m1 < p2
-    rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
-    rl = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
-    for r in (rr, rl):
-        _check_result(r, P, nm, nc)
-    assert rl.gamma == pytest.approx(rr.gamma, rel=1e-4)
+    _both_agree(P, nm, nc)
 
 
 @pytest.mark.slow
@@ -237,11 +231,7 @@ def test_singular_continuous_riccati_eps_scan() -> None:
     eps scan with per-eps back-off certifies 1.015674 against the LMI's 1.015746 (7e-5;
     the decade scan without back-off gave 1.019058, 3.3e-3 above)."""
     P, nm, nc = random_plant(90)
-    rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
-    rl = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
-    for r in (rr, rl):
-        _check_result(r, P, nm, nc)
-    assert rl.gamma == pytest.approx(rr.gamma, rel=1e-4)
+    _both_agree(P, nm, nc)
 
 
 @pytest.mark.slow

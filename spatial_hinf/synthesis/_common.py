@@ -78,9 +78,13 @@ def spectral_bound(a: np.ndarray, discrete: bool) -> float:
 
     Returns ``0.0`` (discrete) or ``-inf`` (continuous) for an empty matrix.
     """
-    if a.size == 0:
+    return eig_bound(np.linalg.eigvals(a), discrete)
+
+
+def eig_bound(ev: np.ndarray, discrete: bool) -> float:
+    """:func:`spectral_bound` from the eigenvalues ``ev``."""
+    if ev.size == 0:
         return 0.0 if discrete else -np.inf
-    ev = np.linalg.eigvals(a)
     return float(np.max(np.abs(ev)) if discrete else np.max(ev.real))
 
 

@@ -36,6 +36,7 @@ from ._common import (
     bilinear_d2c,
     bilinear_scale,
     controller_to,
+    eig_bound,
     lft,
     make_ss,
     partition,
@@ -211,45 +212,46 @@ def _certify(P, K, nmeas, ncon, claimed: float, tol: float, resid: float | None)
     """
     pt = partition(P, nmeas, ncon)
     di = None if np.any(pt.D22) else disturbance_feedforward(pt)
-    if di is not None:
-        bf = pt.B1 @ di
-        af = pt.A - bf @ pt.C2
-        ak, bk, ck, dk = ss_data(K)
-        if plant_copy_loop(pt, af, bf, ak, bk, ck, dk) is not None:
-            snapped = make_ss(af + pt.B2 @ ck, bf + pt.B2 @ dk, ck, dk, P.dt)
-            out = _certify_loop(P, snapped, nmeas, ncon, claimed, tol, resid, pt, af, bf)
-            if out[1].ok:
-                return snapped, *out
-        return K, *_certify_loop(P, K, nmeas, ncon, claimed, tol, resid, pt, af, bf)
-    return K, *_certify_loop(P, K, nmeas, ncon, claimed, tol, resid, pt, None, None)
+    if di is None:
+        return _certify_loop(P, K, nmeas, ncon, claimed, tol, resid, None, None)
+    bf = pt.B1 @ di
+    af = pt.A - bf @ pt.C2
+    ak, bk, ck, dk = ss_data(K)
+    red = plant_copy_loop(pt, af, bf, ak, bk, ck, dk)
+    if red is not None:
+        sa, sb = af + pt.B2 @ ck, bf + pt.B2 @ dk
+        out = _certify_loop(P, make_ss(sa, sb, ck, dk, P.dt), nmeas, ncon, claimed, tol,
+                            resid, af, plant_copy_loop(pt, af, bf, sa, sb, ck, dk))
+        if out[2].ok:
+            return out
+    return _certify_loop(P, K, nmeas, ncon, claimed, tol, resid, af, red)
 
 
-def _certify_loop(P, K, nmeas, ncon, claimed, tol, resid, pt, af, bf):
-    """Closed loop and certificate of ``K`` as it is (the reduction where it applies)."""
+def _certify_loop(P, K, nmeas, ncon, claimed, tol, resid, af, red):
+    """``K``, its closed loop and certificate, on the reduced loop ``red`` if given."""
     cl = lft(P, K, nmeas, ncon)
     disc = cl.dt not in (0, None, False)
-    red = None if af is None else plant_copy_loop(pt, af, bf, *ss_data(K))
     if red is None:
-        sb = spectral_bound(np.asarray(cl.A, dtype=float), disc)
+        ev = np.linalg.eigvals(np.asarray(cl.A, dtype=float))
     else:
         # block-triangular in (x, x - x^): the spectrum of the reduction and of A_f
-        sb = max(spectral_bound(red[0], disc), spectral_bound(af, disc))
+        ev = np.concatenate([np.linalg.eigvals(red[0]), np.linalg.eigvals(af)])
+    sb = eig_bound(ev, disc)
     stable = bool(sb < 1.0) if disc else bool(sb < 0.0)
-    ratio = None if disc else _pole_ratio(P, cl if red is None else make_ss(*red, 0))
+    ratio = None if disc else _pole_ratio(P, ev)
     norm = hinf_norm(cl if red is None else make_ss(*red, P.dt)) if stable else np.inf
     cert = Certificate(float(sb), stable, float(norm), float(claimed), float(tol), resid,
                        ratio)
-    return cl, cert
+    return K, cl, cert
 
 
-def _pole_ratio(P, cl) -> float | None:
-    """Largest pole modulus of the continuous loop ``cl`` over that of ``P``."""
+def _pole_ratio(P, ev: np.ndarray) -> float | None:
+    """Largest modulus of the continuous closed-loop poles ``ev`` over that of ``P``'s."""
     ap = np.asarray(P.A, dtype=float)
-    acl = np.asarray(cl.A, dtype=float)
     rp = float(np.max(np.abs(np.linalg.eigvals(ap)))) if ap.size else 0.0
-    if not rp > 0.0 or not acl.size:
+    if not rp > 0.0 or not ev.size:
         return None
-    return float(np.max(np.abs(np.linalg.eigvals(acl)))) / rp
+    return float(np.max(np.abs(ev))) / rp
 
 
 def hinfsyn(
@@ -586,7 +588,7 @@ def _synthesise(P, nmeas, ncon, method, solver_name, gamma_tol, regularisation, 
             if not np.isfinite(nrm):
                 raise SolverError("LMI controller from the Tustin image does not stabilise "
                                   "the continuous plant (rounding in the map back)")
-            ratio = _pole_ratio(P, clt)
+            ratio = _pole_ratio(P, np.linalg.eigvals(np.asarray(clt.A, dtype=float)))
             if ratio is not None and ratio > MAX_POLE_RATIO:
                 raise SolverError(f"LMI controller from the Tustin image: closed loop too "
                                   f"stiff to evaluate (pole ratio {ratio:.3g})")
