@@ -19,7 +19,16 @@ __all__ = [
 
 
 class SpatialHinfError(Exception):
-    """Base class of every exception raised by :mod:`spatial_hinf`."""
+    """Base class of every exception raised by :mod:`spatial_hinf`.
+
+    Attributes
+    ----------
+    attempts : tuple
+        For synthesis failures: the :class:`~spatial_hinf.synthesis.Attempt` records of
+        every strategy :func:`~spatial_hinf.hinfsyn` tried (empty otherwise).
+    """
+
+    attempts: tuple = ()
 
 
 class InputError(SpatialHinfError, ValueError):

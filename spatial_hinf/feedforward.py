@@ -28,10 +28,10 @@ from typing import Any
 
 import control
 import numpy as np
-import scipy.linalg as sla
 
 from ._validate import as_array, as_points, check_positive, fail
-from .errors import CertificateError, SolverError
+from .errors import CertificateError
+from .lti import bilinear_c2d, dc_gain, dlsim, make_ss, p11_peak, spectral_bound, ss_data
 from .modal import ModalModel
 from .plant import (
     GeneralizedPlant,
@@ -44,17 +44,9 @@ from .plant import (
     tf_ss,
     tracking_plant,
 )
-from .synthesis import hinf_norm, hinfsyn
-from .synthesis._common import (
-    bilinear_c2d,
-    make_ss,
-    partition,
-    plant_copy_loop,
-    spectral_bound,
-    ss_data,
-)
-from .synthesis.result import Certificate
-from .synthesis.riccati import WarmNorm, verified_level_search
+from .synthesis import Certificate, hinfsyn
+from .synthesis.certificate import certify
+from .synthesis.full_information import FullInformation
 
 __all__ = [
     "FeedforwardDesign",
@@ -115,420 +107,6 @@ def _weights(W_r0: Any, paper_weights: bool, Ts: float) -> tuple[Any, Any, Any]:
     for _ in range(order - 1):
         b = b * bd
     return lp * b, lp, _inverse(b)
-
-
-def _dlsim(sys: control.StateSpace, u: np.ndarray) -> np.ndarray:
-    """Simulate a discrete state-space system from rest; ``u`` is ``(n_samples, n_in)``."""
-    A, B, C, D = ss_data(sys)
-    x = np.zeros(A.shape[0])
-    y = np.empty((u.shape[0], C.shape[0]))
-    Bu = u @ B.T
-    Du = u @ D.T
-    for k in range(u.shape[0]):
-        y[k] = C @ x + Du[k]
-        x = A @ x + Bu[k]
-    return y
-
-
-def _dc_gain(sys: control.StateSpace) -> np.ndarray:
-    A, B, C, D = ss_data(sys)
-    if A.size == 0:
-        return D
-    return C @ np.linalg.solve(np.eye(A.shape[0]) - A, B) + D
-
-
-def _spectral_radius(a: np.ndarray) -> float:
-    return spectral_bound(np.asarray(a, dtype=float), True)
-
-
-# ------------------------------------------------------------------ fast path
-def _dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
-          S: np.ndarray) -> np.ndarray:
-    """Stabilising solution of the discrete ARE with indefinite ``R``.
-
-    ``X = A'XA - (A'XB + S)(R + B'XB)^{-1}(B'XA + S') + Q`` from the deflating
-    subspace of the extended symplectic pencil (Van Dooren 1981), ordered by QZ.
-    Unlike :func:`scipy.linalg.solve_discrete_are` it accepts stable eigenvalues
-    close to the unit circle -- the lightly damped transmission zeros of a
-    square collocated plant put them there; genuine unit-circle eigenvalues
-    still raise.
-    """
-    n, m = B.shape
-    H = np.block([[A, np.zeros((n, n)), B], [-Q, np.eye(n), -S], [S.T, np.zeros((m, n)), R]])
-    J = np.block([[np.eye(n), np.zeros((n, n + m))],
-                  [np.zeros((n, n)), A.T, np.zeros((n, m))],
-                  [np.zeros((m, n)), -B.T, np.zeros((m, m))]])
-    q, _ = np.linalg.qr(H[:, -m:], mode="complete")
-    H = q[:, m:].T @ H[:, :2 * n]
-    J = q[:, m:].T @ J[:, :2 * n]
-    try:
-        _, _, alpha, beta, _, Z = sla.ordqz(H, J, sort="iuc", output="real")
-    except ValueError:
-        # the real reordering can fail to swap nearly equal 2x2 blocks; the complex
-        # Schur form swaps 1x1 blocks, which always succeeds in practice
-        _, _, alpha, beta, _, Z = sla.ordqz(H, J, sort="iuc", output="complex")
-    lam = np.abs(alpha) / np.maximum(np.abs(beta), 1e-300)
-    # Exactly n eigenvalues must lie inside the unit circle. Eigenvalues very close to
-    # it are not rejected here: the caller verifies every controller it builds, which
-    # is the reliable test near the optimum (DESIGN.md section 7, trap 7).
-    if int(np.sum(lam < 1.0)) != n:
-        raise np.linalg.LinAlgError("symplectic pencil has eigenvalues on the unit circle")
-    U11, U21 = Z[:n, :n], Z[n:, :n]
-    X = np.linalg.solve(U11.T, U21.T).T
-    if np.iscomplexobj(X):
-        X = X.real
-    return 0.5 * (X + X.T)
-
-
-def _open_loop_cost_scale(A: np.ndarray, Q: np.ndarray) -> np.ndarray | None:
-    """Per-state open-loop cost ``sqrt(diag(W_o))``, ``W_o = A' W_o A + Q`` (``u = w = 0``).
-
-    The rounding floor of a computed Riccati solution ``X`` (:func:`_x_psd`): ``X`` is the
-    open-loop cost ``W_o`` less what the controls recover, so in state ``i`` it is known
-    only to about ``eps W_o[i, i]``. ``None`` if ``A`` is not stable (no ``W_o``).
-    """
-    if A.shape[0] == 0 or _spectral_radius(A) >= 1.0:
-        return None
-    try:
-        Wo = sla.solve_discrete_lyapunov(A.T, Q)
-    except (np.linalg.LinAlgError, ValueError):
-        return None
-    w = np.diag(Wo)
-    if not np.all(np.isfinite(w)) or w.max() <= 0.0:
-        return None
-    return np.sqrt(np.maximum(w, 1e-300 * w.max()))
-
-
-#: Most negative eigenvalue of ``X`` in open-loop cost units (:func:`_x_psd`) read as rounding.
-X_PSD_RTOL = 1e-9
-
-
-def _x_psd(X: np.ndarray, x_scale: float, cost_scale: np.ndarray | None) -> tuple[bool, float]:
-    """Whether a computed Riccati solution ``X`` is positive semidefinite to rounding.
-
-    Two scales, either of which may pass ``X``:
-
-    * the global one (``min eig X >= -1e-6 max(|eig X|, x_scale)``; ``X ~ 0`` is legitimate,
-      exact tracking, so ``x_scale`` is a cost scale, not ``||X||``);
-    * per state, in units of the open-loop cost ``d = sqrt(diag(W_o))``
-      (:func:`_open_loop_cost_scale`): ``min eig (D^-1 X D^-1) >= -X_PSD_RTOL``. A
-      reference state whose open-loop cost is huge (the 1e6 boost of ``W_f``:
-      ``W_o ~ 5e10`` on the wafer-stage plant) but which the controls nearly cancel
-      (8 actuators, 9 modes: near-exact tracking, ``X ~ 1e-6`` there) carries an
-      absolute rounding error of ``eps W_o ~ 1e-5`` in ``X`` -- measured
-      ``-5.7e-6`` (of ``||X|| = 0.12``) at every level from 1e-3 to 1e11, i.e.
-      ``-5e-16`` in these units. The global test rejected all of them.
-
-    Parameters
-    ----------
-    X : numpy.ndarray
-        Symmetric Riccati solution.
-    x_scale : float
-        Absolute cost scale of the global test.
-    cost_scale : numpy.ndarray or None
-        ``sqrt(diag(W_o))`` per state, or ``None`` (global test only).
-
-    Returns
-    -------
-    ok : bool
-    ev_min : float
-        Smallest eigenvalue of ``X`` (for messages).
-    """
-    ev = np.linalg.eigvalsh(X)
-    if not np.all(np.isfinite(ev)):
-        return False, float("nan")
-    if ev.size == 0 or ev.min() >= -1e-6 * max(float(np.abs(ev).max()), x_scale, 1e-300):
-        return True, float(ev.min()) if ev.size else 0.0
-    if cost_scale is None:
-        return False, float(ev.min())
-    evn = np.linalg.eigvalsh(X / cost_scale[:, None] / cost_scale[None, :])
-    return bool(evn.min() >= -X_PSD_RTOL), float(ev.min())
-
-
-def _leading_markov(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
-                    rtol: float = 1e-9) -> tuple[int, np.ndarray]:
-    """First Markov parameter ``C A^(k-1) B`` (``D`` for ``k = 0``) of full column rank.
-
-    Returns ``(k, M_k)``; ``k > 0`` is a singular (``D = 0``) control path.
-    """
-    marks, M = [D], B
-    for _ in range(A.shape[0]):
-        marks.append(C @ M)
-        M = A @ M
-    scale = max(np.abs(m).max() for m in marks)
-    for k, m in enumerate(marks):
-        sv = np.linalg.svd(m, compute_uv=False)
-        if sv.size == m.shape[1] and sv[-1] > rtol * scale:
-            return k, m
-    raise SolverError("fast: no Markov parameter of the control path has full column rank, "
-                      "so the full-information Riccati does not apply; use method='lmi'")
-
-
-def _balance_system(A: np.ndarray, B: np.ndarray, C: np.ndarray,
-                    max_sweeps: int = 100) -> np.ndarray:
-    """State scaling ``sc`` (powers of 2) balancing ``[[A, B], [C, 0]]`` (SLICOT TB01ID).
-
-    ``diag(sc)^-1 A diag(sc)``, ``diag(sc)^-1 B`` and ``C diag(sc)`` make, per state,
-    the row norm (of ``A`` without the diagonal, and ``B``) and the column norm (of
-    ``A`` without the diagonal, and ``C``) nearly equal. Exact (a diagonal
-    similarity in powers of 2). Balancing ``A`` alone -- the scaling used before,
-    which added the ``B``/``C`` magnitudes on the diagonal, where balancing ignores
-    them -- left the whitened ``B2`` (norm ~5e5) and ``C1`` (~2e8) unscaled at
-    ``tau = 2``: the symplectic pencil lost its ``(lambda, 1/lambda)`` pairing and
-    the test found no level at all (the "BLAS-dependent" ``tau = 2``); balanced
-    here, every matrix of the pencil is O(1-10) and ``tau = 2`` gives the same
-    optimum as ``tau >= 3`` to 1e-13, robust to 1e-13 perturbations of the plant.
-    """
-    Aa, Ba, Ca = np.abs(A), np.abs(B), np.abs(C)
-    n = Aa.shape[0]
-    np.fill_diagonal(Aa, 0.0)
-    sc = np.ones(n)
-    for _ in range(max_sweeps):
-        done = True
-        for i in range(n):
-            c = Aa[:, i].sum() + Ca[:, i].sum()
-            r = Aa[i, :].sum() + Ba[i, :].sum()
-            if c == 0.0 or r == 0.0:
-                continue
-            f = 2.0 ** np.round(0.5 * np.log2(r / c))
-            if f == 1.0 or (c * f + r / f) >= 0.95 * (c + r):
-                continue
-            done = False
-            sc[i] *= f
-            Aa[:, i] *= f
-            Ca[:, i] *= f
-            Aa[i, :] /= f
-            Ba[i, :] /= f
-        if done:
-            break
-    return sc
-
-
-class _FullInformation:
-    """Disturbance-feedforward optimum via full information, one Riccati per gamma.
-
-    The plant has ``y = w`` and ``P22 = 0`` (DESIGN.md section 7, last
-    paragraph), so the controller can run an exact copy of the plant and the
-    output-feedback optimum equals the full-information one (paper eq. 9 with
-    the weight commuted). Each gamma is tested by the discrete FI Riccati
-    equation (Stoorvogel 1992; Green & Limebeer 1995, ch. 11)
-    ``X = A'XA + C'C - (A'XB + C'D) H^{-1} (B'XA + D'C)``,
-    ``H = D'D - diag(gamma^2 I, 0) + B'XB``: feasible iff a stabilising
-    ``X >= 0`` exists with ``H_uu > 0`` and ``H_ww - H_wu H_uu^{-1} H_uw < 0``;
-    the controller is ``u = -H_uu^{-1} ((B2'XA + D12'C1) x + H_uw w)`` run on an
-    exact copy of the plant.
-
-    ``H_uu = D12'D12 + B2'XB2`` is what must be invertible, not ``D12'D12``: with
-    ``tau`` at least the relative degree ``r`` of the control path (the advance
-    of :func:`spatial_hinf.plant.tracking_plant`) ``D12`` has full column rank;
-    with ``tau < r`` the path has ``delay = r - tau`` samples (``D12 = 0``) and
-    ``B2'XB2 >= M'M > 0`` for the leading Markov parameter ``M = C1 A^(delay-1) B2``
-    (``X >= C1'C1 + A'XA``). The controls are whitened by ``M`` (``D12`` itself
-    when ``delay = 0``); the singular case is solved regularised (:meth:`solve`).
-    """
-
-    def __init__(self, P: GeneralizedPlant) -> None:
-        S = P.sys
-        self.P, self.S = P, S
-        nw, nu, nz = P.n_w, P.ncon, P.n_z
-        self.nw, self.nu, self.nz = nw, nu, nz
-        self.Ts = float(S.dt)
-        A = np.asarray(S.A, dtype=float)
-        B1, B2 = S.B[:, :nw], S.B[:, nw:]
-        C1, D11, D12 = S.C[:nz], S.D[:nz, :nw], S.D[:nz, nw:]
-        self.delay, lead = _leading_markov(A, B2, C1, D12)
-        _, sv, Vt = np.linalg.svd(lead, full_matrices=False)
-        # whitened controls: lead @ Tu (D12 @ Tu when delay = 0) has orthonormal columns
-        self.Tu = Vt.T / sv
-        B2, D12 = B2 @ self.Tu, D12 @ self.Tu
-        self.sc = sc = _balance_system(A, np.hstack([B1, B2]), C1)
-        self.A = A * sc[None, :] / sc[:, None]
-        self.B1, self.B2, self.C1 = B1 / sc[:, None], B2 / sc[:, None], C1 * sc[None, :]
-        self.D11, self.D12 = D11, D12
-        self.Bb, self.Db = np.hstack([self.B1, self.B2]), np.hstack([D11, D12])
-        self.Q0, self.S0 = self.C1.T @ self.C1, self.C1.T @ self.Db
-        self.x_scale = 1e-6 * np.linalg.norm(self.Q0, 2) / max(
-            1.0 - _spectral_radius(self.A), 1e-12)
-        self.cost_scale = _open_loop_cost_scale(self.A, self.Q0)
-        # lower bound ||P_perp D11||: the part of D11 no feedthrough of u can reach
-        if self.delay == 0:
-            Pperp = np.eye(nz) - D12 @ D12.T
-        else:  # D12 = 0 up to what the leading Markov parameter calls negligible
-            U, s12, _ = np.linalg.svd(D12, full_matrices=False)
-            U = U[:, s12 > 1e-9]
-            Pperp = np.eye(nz) - U @ U.T
-        self.g_min = np.sqrt(max(np.linalg.eigvalsh(D11.T @ Pperp @ D11).max(), 0.0))
-        self.why: list[str] = []
-        self.eps = 0.0  # regularisation ||[z; eps u]|| of a singular (delay > 0) path
-
-    def _controller(self, Kx: np.ndarray, Kw: np.ndarray, a: np.ndarray) -> control.StateSpace:
-        sc = self.sc
-        b = (self.B1 + self.B2 @ Kw) * sc[:, None]
-        return make_ss(a * sc[:, None] / sc[None, :], b, (self.Tu @ Kx) / sc[None, :],
-                       self.Tu @ Kw, self.Ts)
-
-    def exact_inverse(self) -> control.StateSpace | None:
-        """Square control path, invertible ``D12``, stable zeros: ``z = 0`` exactly."""
-        if self.nz != self.nu or self.delay > 0:
-            return None
-        Dinv = np.linalg.inv(self.D12)
-        Az = self.A - self.B2 @ Dinv @ self.C1
-        if _spectral_radius(Az) >= 1.0:
-            return None
-        return self._controller(-Dinv @ self.C1, -Dinv @ self.D11, Az)
-
-    def _gains(self, g: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """FI Riccati test at level ``g``: ``(Kx, Kw, A + B2 Kx)`` (balanced, whitened), or None."""
-        nw, nu = self.nw, self.nu
-        R = self.Db.T @ self.Db - np.diag(np.r_[np.full(nw, g * g), np.full(nu, -self.eps ** 2)])
-        try:
-            X = _dare(self.A, self.Bb, self.Q0, R, self.S0)
-        except (np.linalg.LinAlgError, ValueError) as exc:
-            self.why.append(f"are: {exc}")
-            return None
-        # X ~ 0 is legitimate (exact tracking): judge definiteness against the cost scales
-        ok, ev_min = _x_psd(X, self.x_scale, self.cost_scale)
-        if not ok:
-            self.why.append(f"X not psd ({ev_min:.3g} vs {np.linalg.norm(X, 2):.3g})")
-            return None
-        H = R + self.Bb.T @ X @ self.Bb
-        Huu, Huw = H[nw:, nw:], H[nw:, :nw]
-        if np.linalg.eigvalsh(Huu).min() <= 0:
-            self.why.append("H_uu not positive definite")
-            return None
-        if np.linalg.eigvalsh(H[:nw, :nw] - Huw.T @ np.linalg.solve(Huu, Huw)).max() >= 0:
-            self.why.append("H_ww Schur complement not negative definite")
-            return None
-        Kx = -np.linalg.solve(Huu, self.B2.T @ X @ self.A + self.D12.T @ self.C1)
-        Kw = -np.linalg.solve(Huu, Huw)
-        a = self.A + self.B2 @ Kx
-        if _spectral_radius(a) >= 1.0:
-            self.why.append("closed loop unstable")
-            return None
-        return Kx, Kw, a
-
-    def test(self, g: float) -> control.StateSpace | None:
-        """The central FI controller at level ``g``, or ``None`` if ``g`` is infeasible."""
-        k = self._gains(g)
-        return None if k is None else self._controller(*k)
-
-    def _ranking_norm(self, Kx: np.ndarray, Kw: np.ndarray, a: np.ndarray,
-                   norm: WarmNorm) -> float:
-        """Norm of the loop through the controller's plant copy, on the true plant.
-
-        With ``y = w`` and ``P22 = 0`` the copy's error states are uncontrollable and the
-        loop is ``(A + B2 Kx, B1 + B2 Kw, C1 + D12 Kx, D11 + D12 Kw)`` exactly (here in
-        the balanced, whitened coordinates; the norm does not depend on them). Without
-        the ``eps u`` output of a regularised problem. No python-control objects: this
-        ranks the levels of the search, :meth:`achieved` recomputes the returned one.
-        """
-        return norm(a, self.B1 + self.B2 @ Kw, self.C1 + self.D12 @ Kx,
-                    self.D11 + self.D12 @ Kw)
-
-    def achieved(self, Q: control.StateSpace) -> float:
-        """Norm of the loop through Q's plant copy, reduced exactly (P22 = 0, y = w)."""
-        S, nz, nw = self.S, self.nz, self.nw
-        a, b, c, d = ss_data(Q)
-        cl = make_ss(a, b, S.C[:nz] + S.D[:nz, nw:] @ c, S.D[:nz, :nw] + S.D[:nz, nw:] @ d,
-                     self.Ts)
-        return hinf_norm(cl) if _spectral_radius(a) < 1.0 else np.inf
-
-    #: Regularisations tried on a singular control path (whitened units, where the
-    #: leading Markov parameter has unit singular values), largest first.
-    EPS = tuple(1e-2 * 10.0 ** (-0.5 * j) for j in range(9))
-
-    def solve(self, gamma_tol: float = 1e-7,
-              max_steps: int = 80) -> tuple[control.StateSpace, float, float, int]:
-        """The best verified controller: exact inversion, or the verified gamma search.
-
-        Returns ``(Q, achieved, lower, steps)``: ``achieved`` is the recomputed norm
-        of the returned controller on the true plant, ``lower`` the largest level
-        the Riccati test rejected (for a singular path: for the regularised
-        problem that gave ``Q``; :attr:`eps` is left at its ``eps``).
-
-        A regular path (``self.delay == 0``, ``D12`` of full column rank) is solved
-        directly. A singular one (preview shorter than the relative degree,
-        ``D12 = 0``) is solvable too -- the discrete FI conditions need
-        ``D12'D12 + B2'XB2 > 0``, not ``D12'D12 > 0`` (Stoorvogel 1992) -- but its
-        central controllers are near-deadbeat and their low-frequency gain, which
-        must cancel the 1e6 reference boost, is set by rounding (measured at
-        tau = 1: the achieved norm of the central controller at a fixed level
-        scatters by 5e-4 under 1e-13 perturbations of the plant). It is
-        therefore solved regularised, ``z_eps = [z; eps u]`` (``R_uu += eps^2``),
-        for the decreasing ``eps`` of :attr:`EPS` until two in a row do not
-        improve, and the controller with the smallest norm *on the true plant*
-        is kept. Adding an output can only raise the norm, so every level is an
-        upper bound on the true problem's, and each controller is verified on
-        the true plant (measured: the regularised optimum converges like
-        ``eps^2`` down to a ~1e-5 relative noise floor).
-        """
-        Q = self.exact_inverse()
-        if Q is not None:
-            return Q, 0.0, 0.0, 1
-        if self.delay == 0:
-            return self._search(gamma_tol, max_steps)
-        best, steps, worse = None, 0, 0
-        for eps in self.EPS:
-            self.eps = eps
-            try:
-                res = self._search(gamma_tol, max_steps)
-            except SolverError:
-                res = None
-            if res is not None:
-                steps += res[3]
-                res = (*res, eps)
-            if res is not None and (best is None or res[1] < best[1] * (1.0 - 1e-9)):
-                best, worse = res, 0
-            else:
-                worse += 1
-                if worse == 2 and best is not None:
-                    break
-        if best is None:
-            raise SolverError("fast: no regularised level passed the full-information "
-                              f"Riccati test (last: {self.why[-1] if self.why else '?'}); "
-                              "try method='lmi'")
-        self.eps = best[4]
-        return best[0], best[1], best[2], steps
-
-    #: Relative offsets below the final bracket tried when the best controller came
-    #: from an accepted level (:func:`~spatial_hinf.synthesis.riccati.verified_level_search`).
-    POLISH = (1e-6, 1e-5, 1e-4, 1e-3)
-
-    def _search(self, gamma_tol: float,
-                max_steps: int) -> tuple[control.StateSpace, float, float, int]:
-        """Verified level search on the Riccati test; the best verified controller.
-
-        A level counts as feasible only when verified: the Riccati test passes AND the
-        central controller it yields achieves the level (recomputed norm). Near and
-        below the optimum the symplectic pencil is nearly degenerate and the algebraic
-        test alone accepts levels far below the optimum (measured: 1.69 passed for an
-        optimum of 2.94, its controller achieving 3.20) -- DESIGN.md section 7, trap 7.
-        Just below the optimum, where the test still passes, the central controller's
-        norm is closest to it (measured on the wafer-stage plant: ``+8 d^2`` relative
-        at ``(1 - d)`` times the optimum, against ``+0.36 d`` at ``(1 + d)``), so the
-        search keeps the smallest norm of every controller it built and, if that came
-        from an accepted level, also tries levels just below the final bracket
-        (:attr:`POLISH`; this replaces a 32-level golden-section scan of the edge).
-        The levels are chosen by a safeguarded root search on the achieved norms
-        (:func:`~spatial_hinf.synthesis.riccati.verified_level_search`).
-        """
-        warm = WarmNorm()
-
-        def evaluate(g: float):
-            k = self._gains(g)
-            return None if k is None else (self._ranking_norm(*k, warm), k)
-
-        g0 = 2.0 * _p11_scale(self.P, 64) + 1e-300  # u = 0 is admissible: ||P11|| is feasible
-        res = verified_level_search(evaluate, g0, gamma_tol=gamma_tol, max_steps=max_steps,
-                                    max_grow=8, polish=self.POLISH)
-        if res is None:
-            raise SolverError("fast: no gamma level passed the full-information Riccati test "
-                              f"(last: {self.why[-1] if self.why else '?'}); try method='lmi'")
-        _, k, lo, steps = res
-        lo = max(self.g_min, g0 * 1e-9) if lo is None else lo
-        Q = self._controller(*k)
-        # recomputed by hinf_norm in the plant's coordinates, as the certificate does
-        return Q, self.achieved(Q), lo, steps
 
 
 # ----------------------------------------------------------------- the design
@@ -636,8 +214,8 @@ class FeedforwardDesign:
         """
         w = self.reference_ahead(r) @ self.input_map.T
         if self.prefilter is not None:
-            w = _dlsim(self.prefilter, w)
-        return _dlsim(self.M, _dlsim(self.Q, w))
+            w = dlsim(self.prefilter, w)
+        return dlsim(self.M, dlsim(self.Q, w))
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write controller, plant, settings and certificate to one ``.npz`` file.
@@ -724,7 +302,7 @@ def load_design(path: str | os.PathLike, *, rtol: float = 1e-6) -> FeedforwardDe
     plant = GeneralizedPlant(sys("P"), int(h["nmeas"]), int(h["ncon"]))
     Q, M, K = sys("Q"), sys("M"), sys("K")
     pre = sys("prefilter") if "prefilter_A" in mats else None
-    cert = _certify(plant, Q, M, h["gamma"], rtol)
+    _, cert = _certify(plant, Q, M, h["gamma"], rtol)
     if abs(cert.norm - h["gamma"]) > rtol * h["gamma"]:
         raise CertificateError(f"{path}: stored gamma {h['gamma']:.9g} but the stored "
                                f"controller achieves {cert.norm:.9g}")
@@ -734,70 +312,25 @@ def load_design(path: str | os.PathLike, *, rtol: float = 1e-6) -> FeedforwardDe
                              h["status"], float(h["wall_time"]), h["settings"])
 
 
-def _loop_norm(plant: GeneralizedPlant, Q: control.StateSpace,
-               cl: control.StateSpace) -> float:
-    """``||F_l(P, Q)||_inf`` recomputed by :func:`hinf_norm` on a verified reduction.
-
-    ``P12 Q`` cancels ``P11`` to ~1e-6 at low frequency (the tracking the design is
-    for), so any evaluation of the full loop -- whose realisation holds Q's copy of
-    the plant -- carries rounding noise of ~1e-11 ``||P11||`` amplified by the slow
-    poles (measured: 4.3, 1.0 and 1.2 for the same point from three realisations).
-    When the plant measures the reference itself (``C2 = 0``, ``D21 = I``,
-    ``D22 = 0``) and Q is, to rounding, an exact copy of the plant driven by its own
-    output (``A_Q = A + B2 C_Q``, ``B_Q = B1 + B2 D_Q`` -- both checked here on the
-    matrices), the copy's error states are uncontrollable and
-    ``F_l(P, Q) = (A_Q, B_Q, C1 + D12 C_Q, D11 + D12 D_Q)`` exactly; the norm is
-    computed on that. Otherwise on the full loop.
-    """
-    S = plant.sys
-    pt = partition(S, plant.nmeas, plant.ncon)
-    structured = (np.all(pt.C2 == 0) and np.all(pt.D22 == 0)
-                  and pt.D21.shape == (plant.n_w, plant.n_w)
-                  and np.array_equal(pt.D21, np.eye(plant.n_w)))
-    red = plant_copy_loop(pt, pt.A, pt.B1, *ss_data(Q)) if structured else None
-    return hinf_norm(cl if red is None else make_ss(*red, S.dt))
-
-
-def _p11_scale(plant: GeneralizedPlant, npts: int = 400) -> float:
-    """Peak gain of ``P11`` on a frequency grid (the open-loop, ``u = 0`` norm).
-
-    ``npts`` frequencies ``pi t^2``, ``t`` uniform in ``[0, 1]``, evaluated by one batched
-    solve (``npts = 400``: 8-11 ms for the 33-state plant, 20 ms through python-control).
-    """
-    S = plant.sys
-    nw, nz = plant.n_w, plant.n_z
-    A, B, C, D = ss_data(S)
-    z = np.exp(1j * np.pi * np.linspace(0.0, 1.0, npts) ** 2)
-    if A.shape[0] == 0:
-        return float(np.linalg.norm(D[:nz, :nw], 2))
-    n = A.shape[0]
-    res = np.linalg.solve(z[:, None, None] * np.eye(n) - A,
-                          np.broadcast_to(B[:, :nw].astype(complex), (npts, n, nw)))
-    g = C[:nz] @ res + D[:nz, :nw]
-    return float(np.linalg.norm(g, 2, axis=(1, 2)).max())
-
-
 def _certify(plant: GeneralizedPlant, Q: control.StateSpace, M: control.StateSpace,
-             claimed: float, tol: float) -> Certificate:
-    """Independent certificate: Q, M (hence K) and F_l(P, Q) stable, norm recomputed."""
+             claimed: float, tol: float) -> tuple[control.StateSpace, Certificate]:
+    """Q and M (hence K) stable, and F_l(P, Q) certified by the synthesis certificate.
+
+    Returns the controller as certified (a plant copy is snapped to the exact copy, see
+    :func:`spatial_hinf.synthesis.certificate.certify`) and the certificate. A claim of 0
+    (exact inversion) is checked against rounding level: 1e-4 of ``||P11||``.
+    """
     for name, s in (("Q", Q), ("M", M)):
-        rho = _spectral_radius(np.asarray(s.A))
+        rho = spectral_bound(np.asarray(s.A, dtype=float), True)
         if rho >= 1.0:
             raise CertificateError(f"{name} is unstable (spectral radius {rho:.9f}); "
                                    "the feedforward would diverge")
-    cl = plant.lft(Q)
-    rho = _spectral_radius(np.asarray(cl.A))
-    stable = rho < 1.0
-    norm = _loop_norm(plant, Q, cl) if stable else np.inf
-    # a claim of 0 (exact inversion) is checked against rounding level: 1e-4 of the
-    # open-loop gain ||P11||
-    floor = 1e-4 * _p11_scale(plant) if claimed == 0.0 else 0.0
-    cert = Certificate(rho, bool(stable), float(norm), float(max(claimed, floor)), float(tol),
-                       None)
+    floor = 1e-4 * p11_peak(plant.sys, plant.n_w, plant.n_z) if claimed == 0.0 else 0.0
+    Q, _, cert = certify(plant.sys, Q, plant.nmeas, plant.ncon, max(claimed, floor), tol,
+                         np.inf)
     if not cert.ok:
-        raise CertificateError(f"closed loop failed verification: stable={stable}, "
-                               f"recomputed norm {norm:.9g} > claimed {claimed:.9g}")
-    return cert
+        raise CertificateError(f"closed loop failed verification: {cert.describe()}")
+    return Q, cert
 
 
 _METHODS = ("lmi", "riccati", "fast")
@@ -825,7 +358,7 @@ def _design(kind: str, model: ModalModel, C_perf: np.ndarray, E_ref: np.ndarray,
     plant = tracking_plant(N, C_perf, E_ref, W_f=Wf, W_e=We, tau=int(tau), W_u=Wu)
     t0 = time.perf_counter()
     if method == "fast":
-        fi = _FullInformation(plant)
+        fi = FullInformation(plant.sys, plant.nmeas, plant.ncon)
         Qw, claimed, lower, iters = fi.solve()
         status = "converged" if fi.delay == 0 else "converged_regularised"
         settings = {**settings, "gamma_rejected": float(lower)}
@@ -835,14 +368,14 @@ def _design(kind: str, model: ModalModel, C_perf: np.ndarray, E_ref: np.ndarray,
         res = hinfsyn(plant.sys, plant.nmeas, plant.ncon, method=method, solver=solver)
         Qw, claimed, iters, status = res.K, res.gamma, res.iterations, res.status
     wall = time.perf_counter() - t0
-    cert = _certify(plant, Qw, M, claimed, 1e-3)
+    Qw, cert = _certify(plant, Qw, M, claimed, 1e-3)
     n_w = input_map.shape[0]
     if pre is not None:
         pre = pre if n_w == 1 else control.append(*([pre] * n_w))
         pre = make_ss(*ss_data(pre), Ts)
     Qrun = Qw if pre is None else Qw * pre  # r0 -> v: the prefilter b^-1, then Q'
     # N Q stable = G_eta K stable (Bezout); dc tracking error of the unweighted loop
-    dc = np.linalg.norm(E_ref - C_perf @ _dc_gain(N * Qrun), 2) / np.linalg.norm(E_ref, 2)
+    dc = np.linalg.norm(E_ref - C_perf @ dc_gain(N * Qrun), 2) / np.linalg.norm(E_ref, 2)
     aq, bq, cq, dq = ss_data(Qrun)
     K = M * make_ss(aq, bq @ input_map, cq, dq @ input_map, Ts)
     if dc > 1e-3:

@@ -24,9 +24,9 @@ import numpy as np
 import scipy.linalg
 
 from ._validate import as_array, check_positive, fail
+from .lti import lft as _lft
+from .lti import make_ss, spectral_bound, ss_data
 from .modal import ModalModel
-from .synthesis._common import lft as _lft
-from .synthesis._common import make_ss, spectral_bound, ss_data
 
 __all__ = [
     "GeneralizedPlant",

@@ -25,10 +25,10 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._validate import as_array, check_positive, fail
-from .feedforward import FeedforwardDesign, _dlsim
+from .feedforward import FeedforwardDesign
+from .lti import bilinear_c2d, dlsim, make_ss, spectral_bound, ss_data
 from .modal import ModalModel
 from .plant import tf_ss
-from .synthesis._common import bilinear_c2d, make_ss, spectral_bound, ss_data
 from .wafer_stage import WaferStage
 
 __all__ = [
@@ -314,7 +314,7 @@ def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
         if pred.dt in (0, None) or not np.isclose(float(pred.dt), Ts):
             raise fail("predictor", f"a ModalModel or a discrete system with dt = {Ts}",
                        f"dt = {pred.dt}")
-        y_pred = _dlsim(pred, u_ff)
+        y_pred = dlsim(pred, u_ff)
         ak, bk, ck, dk = ss_data(feedback)
         # closed loop: x+ = At x + Bt (u_ff + u_fb), u_fb = K(y_pred - Cy x)
         nx, nk = At.shape[0], ak.shape[0]
@@ -326,11 +326,11 @@ def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
         if srad >= 1.0:
             raise fail("feedback", "a feedback that stabilises the truth",
                        f"closed-loop spectral radius {srad:.6f}")
-        out = _dlsim(make_ss(A, B, C, D, Ts), np.hstack([u_ff, y_pred]))
+        out = dlsim(make_ss(A, B, C, D, Ts), np.hstack([u_ff, y_pred]))
         x, u_fb = out[:, :nx], out[:, nx:]
         u = u_ff + u_fb
     else:
-        x = _dlsim(make_ss(At, Bt, np.eye(At.shape[0]), np.zeros((At.shape[0], 4)), Ts), u_ff)
+        x = dlsim(make_ss(At, Bt, np.eye(At.shape[0]), np.zeros((At.shape[0], 4)), Ts), u_ff)
         u = u_ff
     eta = x[:, :nm]
     r = reference.r

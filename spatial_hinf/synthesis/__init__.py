@@ -1,23 +1,28 @@
 """H-infinity synthesis engine (LMI and Riccati), independent norm, certificates.
 
-Public names: :func:`hinfsyn`, :func:`hinf_norm`, :func:`check_assumptions`,
-:class:`HinfResult`, :class:`Certificate`, :class:`AssumptionReport` and the lower LFT
-:func:`lft` used throughout the package.
+Public names: :func:`hinfsyn`, :class:`SynthesisOptions`, :func:`hinf_norm`,
+:func:`check_assumptions`, :class:`HinfResult`, :class:`Attempt`, :class:`Certificate`,
+:class:`AssumptionReport` and the lower LFT :func:`lft` used throughout the package.
+The engine imports nothing from the rest of :mod:`spatial_hinf` except
+:mod:`spatial_hinf.lti`, :mod:`spatial_hinf.errors` and the argument validation.
 """
 
-from ._common import lft
+from ..lti import lft
 from ._driver import hinfsyn
 from .assumptions import AssumptionCheck, AssumptionReport, check_assumptions
 from .lmi import STATUS_MAP
 from .norms import hinf_norm
-from .result import Certificate, HinfResult
+from .options import SynthesisOptions
+from .result import Attempt, Certificate, HinfResult
 
 __all__ = [
     "AssumptionCheck",
     "AssumptionReport",
+    "Attempt",
     "Certificate",
     "HinfResult",
     "STATUS_MAP",
+    "SynthesisOptions",
     "check_assumptions",
     "hinf_norm",
     "hinfsyn",

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ._common import Partition, bilinear_d2c, bilinear_scale, partition, validate_plant
+from ..lti import Partition, bilinear_d2c, bilinear_scale, partition, validate_plant
 
 __all__ = ["AssumptionCheck", "AssumptionReport", "check_assumptions", "infeasibility_hint"]
 

@@ -51,11 +51,12 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import InfeasibleError, InputError, SolverError
-from ._common import Partition, balanced_pair, make_ss, spectral_bound
+from ..lti import Partition, make_ss, similarity, spectral_bound
+from .certificate import disturbance_feedforward
 from .norms import hinf_norm
+from .reductions import balanced_pair
 
-__all__ = ["STATUS_MAP", "lmi_continuous", "lmi_df_discrete", "LmiOutcome", "check_solver",
-           "disturbance_feedforward"]
+__all__ = ["STATUS_MAP", "lmi_continuous", "lmi_df_discrete", "LmiOutcome", "check_solver"]
 
 #: cvxpy status -> (our status, usable). The one place where solver statuses are mapped;
 #: ``optimal_inaccurate`` stays ``optimal_inaccurate`` (usable, but never reported optimal).
@@ -500,28 +501,6 @@ def _cov_controller(
     return ak, bk, ck, dk, tv, status, it, xv, yv
 
 
-def disturbance_feedforward(pt: Partition) -> np.ndarray | None:
-    """``D21^{-1}`` if ``pt`` is a disturbance-feedforward (DF) problem, else ``None``.
-
-    DF (Zhou, Doyle & Glover 1996, Sec. 16.7): ``D21`` square and invertible and
-    ``A - B1 D21^{-1} C2`` stable. Then ``w`` can be reconstructed exactly from ``y`` by
-    a plant copy, the output-feedback optimum equals the full-information one, and the
-    coupling with a second Lyapunov matrix is void (``S`` may grow without bound).
-    Preview feedforward plants are of this kind (paper eq. (9): ``y`` is the previewed
-    reference).
-    """
-    m1, _, _, p2 = pt.dims
-    if m1 != p2 or m1 == 0:
-        return None
-    if np.linalg.cond(pt.D21) > 1e8:
-        return None
-    di = np.linalg.inv(pt.D21)
-    if pt.n and spectral_bound(pt.A - pt.B1 @ di @ pt.C2, pt.discrete) >= (
-            1.0 - 1e-9 if pt.discrete else -1e-9 * max(np.linalg.norm(pt.A, 2), 1.0)):
-        return None
-    return di
-
-
 def _fi_lmi(
     pt: Partition,
     solver: str,
@@ -745,10 +724,11 @@ def _reconstruct(pt: Partition, r: np.ndarray, s: np.ndarray, gopt: float, st1: 
     cur = pt
     while start is not None and best[8] > good:
         d0, xv, yv = start
-        nb = balanced_pair(cur, yv, xv, 0.0)
+        tt = balanced_pair(yv, xv, 0.0)
         start = None
-        if nb is None:
+        if tt is None:
             break
+        nb = similarity(cur, *tt)
         # balanced values sqrt(eig(Y X)); the next point may grow about 4x
         sig = float(np.sqrt(np.max(np.abs(np.linalg.eigvals(yv @ xv)))))
         for fac in (4.0, 2.0):  # a 2x smaller step where the 4x one fails
@@ -891,9 +871,10 @@ def lmi_continuous(
     def rebalanced(cur):
         if _spread(cur[1], cur[2]) < 1e2:
             return None
-        nb = balanced_pair(cur[0], cur[1], cur[2], 0.0)
-        if nb is None:
+        tt = balanced_pair(cur[1], cur[2], 0.0)
+        if tt is None:
             return None
+        nb = similarity(cur[0], *tt)
         try:
             return (nb, *_elimination(nb, solver, None, eps, discrete))
         except (SolverError, InfeasibleError):

@@ -21,7 +21,7 @@ import scipy.linalg as sla
 from scipy.optimize import minimize_scalar
 
 from .._validate import as_array, check_positive, fail
-from ._common import bilinear_d2c, is_discrete, spectral_bound, ss_data
+from ..lti import bilinear_d2c, is_discrete, spectral_bound, ss_data
 
 __all__ = ["hinf_norm", "sigma_max"]
 

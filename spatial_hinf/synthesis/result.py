@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import control
 
-__all__ = ["Certificate", "HinfResult", "MAX_POLE_RATIO"]
+__all__ = ["Attempt", "Certificate", "HinfResult", "MAX_POLE_RATIO", "format_attempts"]
 
-#: Largest closed-loop to plant pole-modulus ratio a continuous-time certificate accepts.
-#: Measured: certified designs on seeded random plants reach 4e8; a Riccati controller
-#: from the Tustin image of a D12 = 0 plant had a pole at -6e15 (ratio 2e15), and its
-#: loop's "norm" came out 8.33 from the Hamiltonian, 8.66 from a dense sweep of the
-#: realisation and 10.15 from the frequency responses of plant and controller.
+#: Default largest closed-loop to plant pole-modulus ratio a continuous-time certificate
+#: accepts (:attr:`SynthesisOptions.max_pole_ratio`): the loop's norm is evaluated with a
+#: relative rounding of about 1e-16 times that ratio, 1e-6 at the default.
 MAX_POLE_RATIO = 1e10
 
 
@@ -37,9 +35,13 @@ class Certificate:
         positive means strictly feasible).
     pole_ratio : float or None
         Continuous time: the closed loop's largest pole modulus over the plant's. Above
-        :data:`MAX_POLE_RATIO` the loop is too stiff for its norm to be evaluated to the
+        ``max_pole_ratio`` the loop is too stiff for its norm to be evaluated to the
         certificate's accuracy in double precision (relative rounding ~ 1e-16 times the
         ratio), and the certificate fails. ``None`` for discrete loops.
+    note : str
+        Why no closed loop could be formed (ill-posed interconnection), else empty.
+    max_pole_ratio : float
+        The stiffness limit this certificate was judged with.
     """
 
     spectral_bound: float
@@ -49,17 +51,86 @@ class Certificate:
     tol: float
     lmi_residual: float | None = None
     pole_ratio: float | None = None
+    note: str = ""
+    max_pole_ratio: float = MAX_POLE_RATIO
 
     @property
     def evaluable(self) -> bool:
         """True unless the closed loop is too stiff to evaluate (``pole_ratio``)."""
-        return self.pole_ratio is None or bool(self.pole_ratio <= MAX_POLE_RATIO)
+        return self.pole_ratio is None or bool(self.pole_ratio <= self.max_pole_ratio)
 
     @property
     def ok(self) -> bool:
         """True when the closed loop is stable, evaluable and the norm bound holds."""
         return bool(self.stable and self.evaluable
                     and self.norm <= self.gamma_claimed * (1.0 + self.tol))
+
+    def describe(self) -> str:
+        """One line: certified, or which test failed."""
+        if self.note:
+            return self.note
+        if not self.stable:
+            return f"closed loop unstable (spectral bound {self.spectral_bound:.6g})"
+        if not self.evaluable:
+            return (f"closed loop too stiff to evaluate (pole ratio {self.pole_ratio:.3g} > "
+                    f"{self.max_pole_ratio:g})")
+        if not self.ok:
+            return (f"recomputed norm {self.norm:.8g} above the claimed {self.gamma_claimed:.8g}"
+                    f" (tol {self.tol:g})")
+        return f"certified {self.norm:.8g}"
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One strategy tried by :func:`~spatial_hinf.synthesis.hinfsyn`.
+
+    Attributes
+    ----------
+    strategy : str
+        Name in the strategy table.
+    reductions : tuple of str
+        The chain of reductions the solver saw (in order).
+    gamma_claimed : float or None
+        The level the solver claimed for its best controller (original units).
+    gamma_certified : float or None
+        Its recomputed, certified norm (``None`` if none certified).
+    gamma_lower : float or None
+        The lower bound this attempt justifies.
+    status : str
+        The solver's status, or the exception's class when the attempt raised.
+    message : str
+        Why the attempt was rejected, or what it certified.
+    levels : int
+        Levels (level-test strategies) or solver iterations (LMI).
+    seconds : float
+        Wall time of the attempt.
+    """
+
+    strategy: str
+    reductions: tuple[str, ...]
+    gamma_claimed: float | None
+    gamma_certified: float | None
+    gamma_lower: float | None
+    status: str
+    message: str
+    levels: int
+    seconds: float
+
+
+def format_attempts(attempts: tuple[Attempt, ...]) -> str:
+    """The attempts as a fixed-width table (one line each)."""
+    head = (f"{'strategy':<22} {'claimed':>12} {'certified':>12} {'lower':>12} "
+            f"{'status':<22} {'levels':>6} {'s':>7}  reductions / message")
+    rows = [head, "-" * len(head)]
+
+    def num(x: float | None) -> str:
+        return f"{x:12.8g}" if x is not None else f"{'-':>12}"
+
+    for a in attempts:
+        rows.append(f"{a.strategy:<22} {num(a.gamma_claimed)} {num(a.gamma_certified)} "
+                    f"{num(a.gamma_lower)} {a.status:<22} {a.levels:6d} {a.seconds:7.2f}  "
+                    f"{' > '.join(a.reductions)}" + (f" | {a.message}" if a.message else ""))
+    return "\n".join(rows)
 
 
 @dataclass(frozen=True)
@@ -73,13 +144,10 @@ class HinfResult:
     gamma : float
         Certified achieved norm ``||F_l(P, K)||_inf`` (independently recomputed).
     gamma_lower : float or None
-        Lower bound on the optimal gamma where the method provides one (Riccati: the
-        largest rejected level; LMI: the elimination-LMI optimum, a bound only up to the
-        solver's accuracy -- measured above the lower of the two methods' certified norms
-        on 27 of 95 seeded random plants, by up to 5e-5; Riccati: on 1 of 153, by
-        3.4e-6), else ``None`` (and never above ``gamma``). Riccati
-        designs on the Tustin image of a singular continuous plant carry none: the image
-        keeps P12's zero at infinity, on the unit circle, where rejections are unreliable.
+        The lower bound on the optimal gamma the method justifies (Riccati: the largest
+        level its algebraic test rejected on an exactly reduced problem; LMI: the
+        elimination-LMI optimum, a bound up to the SDP solver's accuracy), never above
+        ``gamma``; ``None`` where there is none (regularised problems).
     closed_loop : control.StateSpace
         ``F_l(P, K)`` from ``w`` to ``z``.
     method : str
@@ -87,14 +155,20 @@ class HinfResult:
     solver : str or None
         cvxpy solver name (LMI) or ``None``.
     status : str
-        ``"optimal"``, ``"optimal_inaccurate"`` (LMI), ``"converged"`` or
-        ``"converged_regularised"`` (Riccati).
+        ``"converged"``: ``gamma <= gamma_lower (1 + gamma_tol)``, optimal to the
+        tolerance. ``"feasible"``: certified, but no lower bound proves it within
+        ``gamma_tol`` of the optimum (the gap is ``gamma / gamma_lower - 1`` when
+        ``gamma_lower`` is given).
     iterations : int
         Solver iterations (LMI) or gamma levels tested (Riccati).
     wall_time : float
         Seconds spent in :func:`hinfsyn`.
     certificate : Certificate
         The independent verification.
+    attempts : tuple of Attempt
+        Every strategy tried, in order (:meth:`report` prints them).
+    strategy : str
+        The strategy whose controller was returned.
     """
 
     K: control.StateSpace
@@ -107,3 +181,12 @@ class HinfResult:
     iterations: int
     wall_time: float
     certificate: Certificate
+    attempts: tuple[Attempt, ...] = field(default=())
+    strategy: str = ""
+
+    def report(self) -> str:
+        """The result and its attempts as text (what ``Display='on'`` prints elsewhere)."""
+        low = f"{self.gamma_lower:.8g}" if self.gamma_lower is not None else "none"
+        return (f"hinfsyn ({self.method}): gamma {self.gamma:.8g}, lower bound {low}, "
+                f"status {self.status}, strategy {self.strategy}, "
+                f"{self.wall_time:.2f} s\n" + format_attempts(self.attempts))

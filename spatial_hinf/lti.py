@@ -1,9 +1,12 @@
-"""Shared plumbing of the synthesis engine: validation, partition, LFT, bilinear map.
+"""LTI plumbing below both the synthesis engine and the design code.
 
-Everything here is public to the rest of the package (``lft`` in particular is
-*the* lower linear fractional transformation used everywhere in
-:mod:`spatial_hinf`): import it as ``from spatial_hinf.synthesis import lft``
-or ``from spatial_hinf.synthesis._common import lft``.
+State-space data, the generalized-plant partition, the lower LFT, the exact bilinear
+maps between discrete and continuous time, the package's one state balancer and a
+discrete simulator. Nothing here knows about H-infinity synthesis, plants of the
+paper or simulations: :mod:`spatial_hinf.synthesis`, :mod:`spatial_hinf.plant`,
+:mod:`spatial_hinf.feedforward` and :mod:`spatial_hinf.simulation` all import from here
+(``lft`` is *the* lower linear fractional transformation of the package, re-exported
+as ``spatial_hinf.synthesis.lft``).
 
 Conventions (DESIGN section 2, as python-control / SLICOT): the plant has inputs
 ``[w; u]`` and outputs ``[z; y]``; the last ``ncon`` inputs are controls, the
@@ -25,8 +28,8 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from .._validate import as_array, fail
-from ..errors import InputError
+from ._validate import as_array, fail
+from .errors import InputError
 
 __all__ = [
     "Partition",
@@ -39,10 +42,17 @@ __all__ = [
     "bilinear_d2c",
     "bilinear_c2d",
     "bilinear_scale",
+    "balance_scaling",
     "balance_states",
+    "controller_to",
+    "dc_gain",
+    "dlsim",
+    "dt_compatible",
+    "eig_bound",
+    "p11_peak",
+    "plant_copy_loop",
     "similarity",
     "spectral_bound",
-    "is_stable",
 ]
 
 
@@ -86,12 +96,6 @@ def eig_bound(ev: np.ndarray, discrete: bool) -> float:
     if ev.size == 0:
         return 0.0 if discrete else -np.inf
     return float(np.max(np.abs(ev)) if discrete else np.max(ev.real))
-
-
-def is_stable(a: np.ndarray, discrete: bool, margin: float = 0.0) -> bool:
-    """Strict stability of ``a`` with an optional margin."""
-    sb = spectral_bound(a, discrete)
-    return sb < 1.0 - margin if discrete else sb < -margin
 
 
 @dataclass(frozen=True)
@@ -181,7 +185,7 @@ def partition(P: control.StateSpace, nmeas: int, ncon: int) -> Partition:
     )
 
 
-def _dt_compatible(dt_p: Any, dt_k: Any) -> bool:
+def dt_compatible(dt_p: Any, dt_k: Any) -> bool:
     if dt_k is None:
         return True
     pd = dt_p is not None and dt_p is not False and dt_p != 0
@@ -227,7 +231,7 @@ def lft(P: control.StateSpace, K: Any, nmeas: int, ncon: int) -> control.StateSp
     if K.ninputs != nmeas or K.noutputs != ncon:
         raise fail("K", f"a controller with {nmeas} inputs and {ncon} outputs",
                    f"{K.ninputs} inputs and {K.noutputs} outputs")
-    if not _dt_compatible(P.dt, K.dt):
+    if not dt_compatible(P.dt, K.dt):
         raise fail("K.dt", f"the plant's sampling time {P.dt!r}", repr(K.dt))
     pt = partition(P, nmeas, ncon)
     ak, bk, ck, dk = ss_data(K)
@@ -296,30 +300,47 @@ def similarity(pt: Partition, t: np.ndarray, ti: np.ndarray) -> Partition:
     return pt.replace(A=ti @ pt.A @ t, B1=ti @ pt.B1, B2=ti @ pt.B2, C1=pt.C1 @ t, C2=pt.C2 @ t)
 
 
-def balance_states(pt: Partition, with_scaling: bool = False) -> Any:
-    """Diagonal state scaling balancing ``[[A, B], [C, 0]]`` (cf. MATLAB ``ssbal``).
+def balance_scaling(a: np.ndarray, b: np.ndarray, c: np.ndarray,
+                    max_sweeps: int = 100) -> np.ndarray:
+    """State scaling ``d`` (powers of 2) balancing ``[[A, B], [C, 0]]`` (SLICOT TB01ID).
 
-    With ``with_scaling`` also return ``d`` of ``x = diag(d) x~``."""
-    if pt.n == 0:
-        return (pt, np.ones(0)) if with_scaling else pt
-    b = np.hstack([pt.B1, pt.B2])
-    c = np.vstack([pt.C1, pt.C2])
-    k = max(b.shape[1], c.shape[0])
-    m = np.zeros((pt.n + k, pt.n + k))
-    m[: pt.n, : pt.n] = pt.A
-    m[: pt.n, pt.n : pt.n + b.shape[1]] = b
-    m[pt.n : pt.n + c.shape[0], : pt.n] = c
-    _, (sc, _) = sla.matrix_balance(m, permute=False, separate=True)
-    # an input whose B column is numerically zero, or an output whose C row is, has an
-    # arbitrary scaling (LAPACK leaves exact zeros at 1; measured 1.3e8 for the rounding-
-    # level column of a regularised B1, which made B ~ 1e8, C ~ 1e-8 and the Riccati
-    # tests fail at every level): set to 1 like an exact zero before normalising
-    tiny = 1e-10 * max(float(np.max(np.abs(m))), 1e-300)
-    det = (np.max(np.abs(m[:, pt.n :]), axis=0) > tiny) & (
-        np.max(np.abs(m[pt.n :, :]), axis=1) > tiny)
-    sio = np.where(det, sc[pt.n :], 1.0)
-    d = sc[: pt.n] / sio.mean() if k else sc[: pt.n]
-    out = similarity(pt, np.diag(d), np.diag(1.0 / d))
+    In ``x = diag(d) x~`` the row norm (of ``A`` off its diagonal, and ``B``) and the column
+    norm (of ``A`` off its diagonal, and ``C``) of every state are nearly equal, so no
+    state carries the magnitude of another's input or output: Riccati pencils, LMIs and
+    frequency responses then see matrices of comparable size. The similarity is exact
+    in floating point (powers of 2); a state whose row or column is zero keeps ``d = 1``.
+    """
+    aa, ba, ca = np.abs(a), np.abs(b), np.abs(c)
+    n = aa.shape[0]
+    np.fill_diagonal(aa, 0.0)
+    d = np.ones(n)
+    for _ in range(max_sweeps):
+        done = True
+        for i in range(n):
+            col = aa[:, i].sum() + ca[:, i].sum()
+            row = aa[i, :].sum() + ba[i, :].sum()
+            if col == 0.0 or row == 0.0:
+                continue
+            f = 2.0 ** np.round(0.5 * np.log2(row / col))
+            if f == 1.0 or (col * f + row / f) >= 0.95 * (col + row):
+                continue
+            done = False
+            d[i] *= f
+            aa[:, i] *= f
+            ca[:, i] *= f
+            aa[i, :] /= f
+            ba[i, :] /= f
+        if done:
+            break
+    return d
+
+
+def balance_states(pt: Partition, with_scaling: bool = False) -> Any:
+    """``pt`` in the coordinates of :func:`balance_scaling` (with ``B = [B1 B2]``,
+    ``C = [C1; C2]``); with ``with_scaling`` also ``d`` of ``x = diag(d) x~``."""
+    d = balance_scaling(pt.A, np.hstack([pt.B1, pt.B2]), np.vstack([pt.C1, pt.C2]))
+    out = pt.replace(A=pt.A * d[None, :] / d[:, None], B1=pt.B1 / d[:, None],
+                     B2=pt.B2 / d[:, None], C1=pt.C1 * d[None, :], C2=pt.C2 * d[None, :])
     return (out, d) if with_scaling else out
 
 
@@ -390,3 +411,38 @@ def bilinear_scale(dt: Any) -> float:
     if dt is True:
         return 2.0
     return 2.0 / float(dt)
+
+
+def dlsim(sys: control.StateSpace, u: np.ndarray) -> np.ndarray:
+    """Simulate a discrete state-space system from rest; ``u`` is ``(n_samples, n_in)``."""
+    a, b, c, d = ss_data(sys)
+    x = np.zeros(a.shape[0])
+    y = np.empty((u.shape[0], c.shape[0]))
+    bu = u @ b.T
+    du = u @ d.T
+    for k in range(u.shape[0]):
+        y[k] = c @ x + du[k]
+        x = a @ x + bu[k]
+    return y
+
+
+def dc_gain(sys: control.StateSpace) -> np.ndarray:
+    """Static gain ``D + C (I - A)^{-1} B`` of a discrete system."""
+    a, b, c, d = ss_data(sys)
+    if a.size == 0:
+        return d
+    return c @ np.linalg.solve(np.eye(a.shape[0]) - a, b) + d
+
+
+def p11_peak(S: control.StateSpace, nw: int, nz: int, npts: int = 400) -> float:
+    """Peak gain of the ``w -> z`` block of a discrete plant (the open-loop, ``u = 0``,
+    norm) on ``npts`` frequencies ``pi t^2``, ``t`` uniform in [0, 1], by one batched solve."""
+    a, b, c, d = ss_data(S)
+    if a.shape[0] == 0:
+        return float(np.linalg.norm(d[:nz, :nw], 2))
+    z = np.exp(1j * np.pi * np.linspace(0.0, 1.0, npts) ** 2)
+    n = a.shape[0]
+    res = np.linalg.solve(z[:, None, None] * np.eye(n) - a,
+                          np.broadcast_to(b[:, :nw].astype(complex), (npts, n, nw)))
+    g = c[:nz] @ res + d[:nz, :nw]
+    return float(np.linalg.norm(g, 2, axis=(1, 2)).max())

@@ -1,0 +1,95 @@
+"""The one certificate routine: closed loop on the original plant, stability, own norm.
+
+Every controller that leaves the engine, and every level a search counts as achieved,
+passes through :func:`certify` (DESIGN section 8, "never trust a solver's word").
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+
+from ..errors import InputError
+from ..lti import Partition, eig_bound, lft, make_ss, partition, plant_copy_loop, ss_data
+from .norms import hinf_norm
+from .result import Certificate
+
+__all__ = ["certify", "disturbance_feedforward"]
+
+
+def disturbance_feedforward(pt: Partition) -> np.ndarray | None:
+    """``D21^{-1}`` if ``pt`` is a disturbance-feedforward (DF) problem, else ``None``.
+
+    DF (Zhou, Doyle & Glover 1996, Sec. 16.7): ``D21`` square and invertible and
+    ``A - B1 D21^{-1} C2`` stable, so that a plant copy reconstructs ``w`` from ``y``
+    exactly and the output-feedback optimum is the full-information one. Preview
+    feedforward plants are of this kind (paper eq. (9): ``y`` is the previewed reference).
+    """
+    m1, _, _, p2 = pt.dims
+    if m1 != p2 or m1 == 0 or np.any(pt.D22) or np.linalg.cond(pt.D21) > 1e8:
+        return None
+    di = np.linalg.inv(pt.D21)
+    if pt.n:
+        ev = np.linalg.eigvals(pt.A - pt.B1 @ di @ pt.C2)
+        margin = 1e-9 * (1.0 if pt.discrete else max(float(np.linalg.norm(pt.A, 2)), 1.0))
+        if eig_bound(ev, pt.discrete) >= (1.0 - margin if pt.discrete else -margin):
+            return None
+    return di
+
+
+def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
+            claimed: float, tol: float, max_pole_ratio: float
+            ) -> tuple[control.StateSpace, control.StateSpace, Certificate]:
+    """``(K, F_l(P, K), certificate)`` for a controller of the original plant ``P``.
+
+    A disturbance-feedforward controller that copies the plant (to
+    :func:`~spatial_hinf.lti.plant_copy_loop`'s tolerance) is first snapped to the exact
+    copy ``A_K = A_f + B2 C_K``, ``B_K = B_f + B2 D_K``: then the copy's error states
+    ``x - x^`` are exactly uncontrollable from ``w`` (with the stable dynamics
+    ``A_f = A - B1 D21^{-1} C2``), the closed loop is block triangular, and its norm is that
+    of the ``n``-state reduction -- computed without the rounding noise the full loop's
+    realisation carries. A near-copy is not such a loop (its error states are excited), so
+    the snapped controller is returned only when it certifies; otherwise ``K`` is judged
+    on its full loop.
+    """
+    pt = partition(P, nmeas, ncon)
+    di = disturbance_feedforward(pt)
+    if di is not None:
+        bf = pt.B1 @ di
+        af = pt.A - bf @ pt.C2
+        ak, bk, ck, dk = ss_data(K)
+        if plant_copy_loop(pt, af, bf, ak, bk, ck, dk) is not None:
+            sa, sb = af + pt.B2 @ ck, bf + pt.B2 @ dk
+            red = plant_copy_loop(pt, af, bf, sa, sb, ck, dk, rtol=np.inf)
+            ks = make_ss(sa, sb, ck, dk, P.dt)
+            ev = np.concatenate([np.linalg.eigvals(red[0]), np.linalg.eigvals(af)])
+            out = _judge(P, ks, nmeas, ncon, claimed, tol, max_pole_ratio, ev, red)
+            if out[2].ok:
+                return out
+    return _judge(P, K, nmeas, ncon, claimed, tol, max_pole_ratio, None, None)
+
+
+def _judge(P, K, nmeas, ncon, claimed, tol, max_pole_ratio, ev, red):
+    """Certificate of ``K`` on its full loop, or on the exact reduction ``red``."""
+    try:
+        cl = lft(P, K, nmeas, ncon)
+    except InputError as exc:  # ill-posed interconnection (I - D22 D_K singular)
+        nan = float("inf")
+        return K, None, Certificate(nan, False, nan, float(claimed), float(tol), None, None,
+                                    str(exc))
+    disc = cl.dt not in (0, None, False)
+    if ev is None:
+        ev = np.linalg.eigvals(np.asarray(cl.A, dtype=float))
+    sb = eig_bound(ev, disc)
+    stable = bool(np.all(np.isfinite(ev))) and bool(sb < 1.0 if disc else sb < 0.0)
+    ratio = None
+    ap = np.asarray(P.A, dtype=float)
+    if not disc and ap.size and ev.size:
+        rp = float(np.max(np.abs(np.linalg.eigvals(ap))))
+        ratio = float(np.max(np.abs(ev))) / rp if rp > 0 else None
+    norm = np.inf
+    if stable:
+        norm = hinf_norm(cl if red is None else make_ss(*red, P.dt))
+    cert = Certificate(float(sb), stable, float(norm), float(claimed), float(tol), None, ratio,
+                       "", max_pole_ratio)
+    return K, cl, cert

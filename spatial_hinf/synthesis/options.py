@@ -1,0 +1,124 @@
+"""``SynthesisOptions``: every tolerance, limit and budget of :func:`hinfsyn`, named.
+
+Each field says what it bounds and why its default is what it is. Options are frozen;
+change them with :func:`dataclasses.replace` or by keyword to :func:`hinfsyn`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from .._validate import fail
+
+__all__ = ["SynthesisOptions"]
+
+
+@dataclass(frozen=True)
+class SynthesisOptions:
+    """Options of :func:`~spatial_hinf.synthesis.hinfsyn` (all validated on construction).
+
+    Attributes
+    ----------
+    method : {"lmi", "riccati"}
+        Which rows of the strategy table run (:data:`.strategies.STRATEGIES`).
+    solver : str
+        cvxpy SDP solver of the LMI strategies.
+    gamma_tol : float
+        Relative optimality tolerance: the search stops, with status ``"converged"``, once
+        the best certified norm is within ``gamma_tol`` of a justified lower bound. Also
+        the back-off of the LMI controller reconstruction.
+    cert_tol : float
+        Relative slack of the certificate, ``norm <= claimed (1 + cert_tol)``; at least
+        1e-6 (the accuracy of the independent norm is 1e-9, that of a claimed level from an
+        SDP solver about 1e-7). ``None``: ``max(gamma_tol, 1e-6)``.
+    regularisation : float
+        First relative ``eps`` of the regularised Riccati strategy for singular problems
+        (``z`` augmented by ``eps u``, ``y`` by ``eps w``): the regularised optimum exceeds
+        the true one by O(eps) while the central controller's gain grows like 1/eps, so
+        ``eps`` is decreased geometrically from here while the certified norm improves.
+    regularisation_steps : int
+        Bound on the number of ``eps`` values of that decrease (factor ``10^-1/2`` each:
+        the default 9 reaches 1e-4 times the first).
+    domain : {"auto", "continuous", "discrete"}
+        Domain in which LMIs are posed for discrete plants (``"auto"``: continuous
+        through the exact bilinear map first, then discrete); for continuous plants
+        ``"continuous"`` excludes the Tustin strategies.
+    structure : {"auto", "general"}
+        ``"auto"`` lets disturbance-feedforward plants (``D21`` invertible,
+        ``A - B1 D21^{-1} C2`` stable) use the one-Lyapunov-matrix strategies.
+    max_levels : int
+        Bound on the gamma levels one verified search evaluates (a geometric bisection
+        needs ``log2(log(hi/lo)/gamma_tol)``: 14 for a bracket of 4 at 1e-4, 21 at 1e-6).
+    max_attempts : int
+        Bound on the strategies tried per call.
+    time_budget : float
+        Seconds after which no further strategy is started (a running one finishes).
+    psd_rtol : float
+        A computed Riccati solution counts as positive semidefinite when its smallest
+        eigenvalue is above ``-psd_rtol`` times its scale (the larger of its norm and the
+        natural scale ``||Q|| / ||A||`` of its equation): rounding of a backward-stable
+        solver is ``O(eps cond)``, far below 1e-8 on well-scaled plants.
+    max_pole_ratio : float
+        Largest closed-loop to plant pole-modulus ratio a continuous certificate accepts:
+        the loop's norm is evaluated with relative rounding ~ 1e-16 times that ratio.
+    """
+
+    method: str = "lmi"
+    solver: str = "CLARABEL"
+    gamma_tol: float = 1e-4
+    cert_tol: float | None = None
+    regularisation: float = 1e-2
+    regularisation_steps: int = 9
+    domain: str = "auto"
+    structure: str = "auto"
+    max_levels: int = 60
+    max_attempts: int = 8
+    time_budget: float = 600.0
+    psd_rtol: float = 1e-8
+    max_pole_ratio: float = 1e10
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.method, str) or self.method.lower() not in ("lmi", "riccati"):
+            raise fail("method", "one of ['lmi', 'riccati']", repr(self.method))
+        object.__setattr__(self, "method", self.method.lower())
+        for name, lo, hi in (("gamma_tol", 0.0, 1.0), ("regularisation", 0.0, 1.0),
+                             ("psd_rtol", 0.0, 1.0)):
+            _check_real(name, getattr(self, name), lo, hi)
+        if self.cert_tol is not None:
+            _check_real("cert_tol", self.cert_tol, 0.0, 1.0)
+        _check_real("time_budget", self.time_budget, 0.0, np.inf)
+        _check_real("max_pole_ratio", self.max_pole_ratio, 1.0, np.inf)
+        for name in ("regularisation_steps", "max_levels", "max_attempts"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise fail(name, "a positive integer", repr(v))
+        if self.domain not in ("auto", "discrete", "continuous"):
+            raise fail("domain", "'auto', 'discrete' or 'continuous'", repr(self.domain))
+        if self.structure not in ("auto", "general"):
+            raise fail("structure", "'auto' or 'general'", repr(self.structure))
+
+    @property
+    def certificate_tol(self) -> float:
+        """The certificate's relative slack (:attr:`cert_tol` or its default)."""
+        return float(self.cert_tol) if self.cert_tol is not None else max(self.gamma_tol, 1e-6)
+
+    @classmethod
+    def build(cls, options: SynthesisOptions | None, **kw: Any) -> SynthesisOptions:
+        """``options`` (or the defaults) with the keywords that are not ``None`` applied."""
+        if options is not None and not isinstance(options, cls):
+            raise fail("options", "a SynthesisOptions or None", type(options).__name__)
+        base = {f.name: getattr(options, f.name) for f in fields(cls)} if options else {}
+        base.update({k: v for k, v in kw.items() if v is not None})
+        return cls(**base)
+
+
+def _check_real(name: str, value: Any, lo: float, hi: float) -> None:
+    """``lo < value < hi`` (``hi`` may be ``inf``), a finite real number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise fail(name, "a real number", repr(value))
+    v = float(value)
+    if not np.isfinite(v) or not lo < v < hi:
+        raise fail(name, f"a finite number in ({lo:g}, {hi:g})", repr(value))

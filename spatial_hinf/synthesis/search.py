@@ -1,0 +1,120 @@
+"""The one verified gamma search shared by every level-test strategy.
+
+A level test (a Riccati solver at level ``g``) answers with a controller or with a
+rejection. The search never trusts an acceptance: a level counts as achieved only when
+the controller built there is *certified* on the original plant (closed loop stable,
+independent norm ``<= g (1 + cert_tol)``; DESIGN section 8). So:
+
+* every certified controller is a candidate and ``hi`` is the smallest certified norm
+  (an upper bound on the optimum);
+* a level rejected by the algebraic test (no stabilising Riccati solution, not
+  semidefinite, coupling violated) is a lower bound on the optimum: ``lo``;
+* a level whose test passes but whose controller does not certify proves nothing either
+  way; the bisection treats it as too low (so it keeps searching where certificates hold)
+  but it is not a lower bound.
+
+Levels are bisected geometrically from a bracket that does not depend on ``gamma_tol``,
+and the next level depends only on earlier outcomes, so a smaller ``gamma_tol`` evaluates
+a sequence that *extends* the larger one's: it can never return a worse controller.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["LevelOutcome", "SearchResult", "verified_search"]
+
+#: Factor by which the bracket grows (or shrinks) until a level is certified (rejected).
+BRACKET_FACTOR = 4.0
+#: Bound on the levels spent on the bracket in each direction (4^12 = 1.7e7).
+MAX_BRACKET = 12
+
+
+@dataclass(frozen=True)
+class LevelOutcome:
+    """What one level gave: the controller (or ``None``), its certified norm (``inf``
+    unless certified), whether the algebraic test rejected the level, and why."""
+
+    controller: Any
+    norm: float
+    rejected: bool
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """Best certified controller, its norm, the justified lower bound and the levels."""
+
+    controller: Any
+    norm: float
+    lower: float | None
+    levels: int
+    reasons: tuple[str, ...]
+
+
+def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol: float,
+                    max_levels: int, floor: float = 0.0) -> SearchResult | None:
+    """Smallest certified level by geometric bisection (bounded), or ``None``.
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(g) -> LevelOutcome``; ``norm`` is the controller's norm when it is
+        certified at level ``g``, else ``inf``.
+    g0 : float
+        First level; multiplied by :data:`BRACKET_FACTOR` until one certifies.
+    tol : float
+        Stop when ``hi <= lo (1 + tol)``.
+    max_levels : int
+        Bound on the number of evaluations.
+    floor : float
+        A level known to be infeasible (e.g. the ``D11`` bound): the search starts with
+        ``lo = floor`` when it is positive.
+    """
+    best: list[Any] = [np.inf, None]
+    lo = floor if floor > 0 else 0.0  # bisection's lower end
+    rejected: list[float] = [floor] if floor > 0 else []  # algebraic rejections
+    reasons: list[str] = []
+    count = 0
+
+    def run(g: float) -> bool:
+        """Evaluate ``g``; True when its controller certified (the level is achieved)."""
+        nonlocal count
+        count += 1
+        out = evaluate(g)
+        if out.reason:
+            reasons.append(f"{g:.8g}: {out.reason}")
+        if out.controller is not None and out.norm < best[0]:
+            best[:] = [out.norm, out.controller]
+        if out.rejected:
+            rejected.append(g)
+        return bool(np.isfinite(out.norm))
+
+    g = float(g0)
+    for _ in range(MAX_BRACKET):
+        if count >= max_levels or run(g):
+            break
+        lo = max(lo, g)
+        g *= BRACKET_FACTOR
+    if best[1] is None:
+        return None
+    if lo <= 0.0:
+        g = best[0]
+        for _ in range(MAX_BRACKET):
+            if count >= max_levels:
+                break
+            g /= BRACKET_FACTOR
+            if not run(g):
+                lo = g
+                break
+    while count < max_levels and lo > 0.0 and best[0] > lo * (1.0 + tol):
+        mid = float(np.sqrt(lo * best[0]))
+        if not run(mid):
+            lo = mid
+    below = [g for g in rejected if g <= best[0]]
+    lower = max(below) if below else None
+    return SearchResult(best[1], float(best[0]), lower, count, tuple(reasons))

@@ -1,0 +1,385 @@
+"""The strategy table of :func:`~spatial_hinf.synthesis.hinfsyn` and the loop that runs it.
+
+A strategy is a chain of reductions (:mod:`.reductions`) ending in a solver. The loop
+tries, in table order, every strategy of the requested method that applies to the plant;
+it certifies each answer on the original plant, keeps the best certified controller and
+stops as soon as that one is within ``gamma_tol`` of a lower bound some exactly reduced
+attempt justified, or when the budget (attempts, seconds) is spent.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from ..errors import InfeasibleError, SolverError
+from ..lti import Partition, bilinear_scale, make_ss, partition
+from .certificate import certify, disturbance_feedforward
+from .lmi import lmi_continuous, lmi_df_discrete
+from .options import SynthesisOptions
+from .reductions import (
+    Balance,
+    Bilinear,
+    Chain,
+    Congruence,
+    FrequencyScale,
+    NormaliseD,
+    Regularise,
+    RemoveD22,
+    ScaleZ,
+    Tustin,
+    Whiten,
+    gramian_coordinates,
+    tustin_scale,
+)
+from .result import Attempt
+from .riccati import (
+    continuous_level,
+    discrete_controller,
+    fi_gains,
+    fi_solution,
+    rank_deficient,
+)
+from .search import LevelOutcome, verified_search
+
+__all__ = ["STRATEGIES", "Strategy", "Candidate", "run_table", "strategy_table"]
+
+log = logging.getLogger("spatial_hinf.synthesis")
+
+Controller = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A solver's answer in the coordinates of the original plant."""
+
+    k: Controller
+    claimed: float
+    lower: float | None
+    status: str
+    levels: int
+    reductions: tuple[str, ...]
+
+
+# ----------------------------------------------------------------- riccati searches
+def _certified_norm(pt: Partition, k: Controller, g: float, opts: SynthesisOptions) -> float:
+    """Norm of ``F_l(pt, K)`` if certified at level ``g``, else ``inf``."""
+    if not all(np.all(np.isfinite(m)) for m in k):
+        return np.inf
+    n_y, n_u = pt.C2.shape[0], pt.B2.shape[1]
+    _, _, cert = certify(pt.to_ss(), make_ss(*k, pt.dt), n_y, n_u, g,
+                         opts.certificate_tol, opts.max_pole_ratio)
+    return cert.norm if cert.ok else np.inf
+
+
+def _start_level(pt: Partition) -> float:
+    """First level of a search: the size of ``[C1 D11 D12]`` and ``[B1; D11; D21]``."""
+    return max(1e-300, float(np.linalg.norm(np.hstack([pt.C1, pt.D11, pt.D12]), 2)),
+               float(np.linalg.norm(np.vstack([pt.B1, pt.D11, pt.D21]), 2)))
+
+
+def riccati_search(pt: Partition, opts: SynthesisOptions, tol: float, eps: float = 0.0):
+    """Verified gamma search with the Riccati level test of ``pt``'s domain.
+
+    ``pt`` has ``D22 = 0``; every level's controller is mapped back and certified on
+    ``pt`` itself. ``eps > 0`` regularises a rank-deficient ``D12``/``D21`` first (then
+    no rejection is a lower bound: the regularised problem is a different one).
+    Returns ``(SearchResult or None, reductions)``.
+    """
+    chain = Chain()
+    sing12, sing21 = rank_deficient(pt)
+    work = pt
+    if eps > 0.0:
+        work = chain.apply(work, Regularise(eps, sing12, sing21))
+    if pt.discrete:
+        work = chain.apply(work, Whiten(), Balance())
+
+        def level(g: float):
+            k = discrete_controller(work, g)
+            return (k, "discrete FI/FC Riccati test failed", True) if k is None else (k, "", False)
+    else:
+        nd = NormaliseD()
+        work = chain.apply(work, nd, Balance(), FrequencyScale())
+
+        def level(g: float):
+            return continuous_level(work, g, nd.d_bound, opts.psd_rtol)
+
+    def evaluate(g: float) -> LevelOutcome:
+        try:
+            k, why, decisive = level(g)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            return LevelOutcome(None, np.inf, False, f"linear algebra failed ({exc})")
+        if k is None:
+            return LevelOutcome(None, np.inf, decisive and eps == 0.0, why)
+        try:
+            kb = chain.invert(k)
+        except (np.linalg.LinAlgError, SolverError) as exc:
+            return LevelOutcome(None, np.inf, False, str(exc))
+        nrm = _certified_norm(pt, kb, g, opts)
+        return LevelOutcome(kb, nrm, False, "" if np.isfinite(nrm) else "not certified")
+
+    if pt.discrete:
+        floor = 0.0
+    else:
+        floor = nd.d_bound if eps == 0.0 else 0.0
+    res = verified_search(evaluate, _start_level(pt), tol=tol, max_levels=opts.max_levels,
+                          floor=floor)
+    return res, chain.names
+
+
+def _riccati_regular(pt: Partition, opts: SynthesisOptions, tol: float):
+    res, names = riccati_search(pt, opts, tol)
+    if res is None:
+        raise SolverError("no level certified" + _last(res))
+    return res.controller, res.norm, res.lower, "converged", res.levels, names
+
+
+def _riccati_regularised(pt: Partition, opts: SynthesisOptions, tol: float):
+    """Regularised search, ``eps`` decreased by ``10^-1/2`` while the certified norm
+    improves by more than ``tol`` (the regularised optimum falls like O(eps) towards the
+    infimum while the central controller's gain grows like 1/eps and its certificate
+    eventually fails)."""
+    best, levels, names, worse = None, 0, (), 0
+    for j in range(opts.regularisation_steps):
+        eps = opts.regularisation * 10.0 ** (-0.5 * j)
+        res, names = riccati_search(pt, opts, tol, eps)
+        levels += res.levels if res is not None else 0
+        if res is not None and (best is None or res.norm < best.norm * (1.0 - tol)):
+            best, worse = res, 0
+        else:
+            worse += 1
+            if worse == 2 and best is not None:
+                break
+    if best is None:
+        raise SolverError("no regularised level certified")
+    return best.controller, best.norm, None, "feasible", levels, names
+
+
+def _last(res: Any) -> str:
+    return "" if res is None or not res.reasons else f" (last: {res.reasons[-1]})"
+
+
+# ----------------------------------------------------------------- LMI solves
+def _predesign(pt: Partition, opts: SynthesisOptions):
+    """A coarse certified Riccati design on ``pt`` (tolerance 1e-2): the z scale and the
+    closed-loop Gramian coordinates of the LMI. ``None`` if none certifies."""
+    coarse = replace(opts, max_levels=min(opts.max_levels, 20))
+    try:
+        if not any(rank_deficient(pt)):
+            res, _ = riccati_search(pt, coarse, 1e-2)
+        else:
+            res, _ = riccati_search(pt, coarse, 1e-2, eps=1e-4)
+    except (np.linalg.LinAlgError, ValueError, SolverError):
+        return None
+    return res
+
+
+def _lmi_general(pt: Partition, opts: SynthesisOptions, tol: float):
+    """Elimination LMIs (Gahinet & Apkarian 1994) in ``pt``'s domain, posed in the
+    closed-loop Gramian coordinates of a coarse Riccati design, ``z`` scaled by its norm
+    (so the optimum is about one) and, in continuous time, frequencies by the largest
+    pole."""
+    chain = Chain()
+    pre = _predesign(pt, opts)
+    work = pt
+    g0 = 1.0
+    if pre is not None:
+        g0 = pre.norm
+        t = gramian_coordinates(pt, pre.controller)
+        if t is not None:
+            work = chain.apply(work, t)
+    work = chain.apply(work, ScaleZ(g0))
+    if not pt.discrete:
+        work = chain.apply(work, FrequencyScale())
+    out = lmi_continuous(work, solver=opts.solver, gamma_tol=tol, discrete=pt.discrete,
+                         structure="general")
+    f = chain.level_factor
+    k = chain.invert((out.ak, out.bk, out.ck, out.dk))
+    return k, out.gamma * f, out.gamma_opt * f, out.status, out.iterations, chain.names
+
+
+def _x_coordinates(work: Partition, g: float) -> Congruence | None:
+    """``x = T x~`` with ``T' X T = I`` for the full-information Riccati solution ``X`` at
+    level ``g`` (``None`` if it does not exist), so that the one-Lyapunov-matrix LMI's
+    ``R = g X^{-1}`` is near ``g I``. ``X`` is singular along directions the cost does not
+    see: a relative floor of 1e-11 keeps ``T`` finite there."""
+    if work.discrete:
+        sol = fi_gains(work.A, work.B1, work.B2, work.C1, work.D11, work.D12, g)
+        x = None if sol is None else sol[0]
+    else:
+        x = fi_solution(work, g)
+    if x is None:
+        return None
+    lam, v = np.linalg.eigh(0.5 * (x + x.T))
+    lam = np.maximum(lam, 0.0) + 1e-11 * max(float(lam[-1]), 1e-300)
+    return Congruence(v / np.sqrt(lam), (v * np.sqrt(lam)).T)
+
+
+def _lmi_df(pt: Partition, opts: SynthesisOptions, tol: float):
+    """One-Lyapunov-matrix LMI of a disturbance-feedforward plant (the output-feedback
+    optimum is the full-information one; the second Lyapunov matrix of the elimination
+    LMIs would be unbounded), in the coordinates of :func:`_x_coordinates` at a coarse
+    certified level, ``z`` scaled by that level."""
+    di = disturbance_feedforward(pt)
+    chain = Chain()
+    pre = _predesign(pt, opts)
+    g0 = 1.0 if pre is None else pre.norm
+    work = chain.apply(pt, ScaleZ(g0))
+    t = _x_coordinates(work, 1.0 + 1e-3)
+    if t is not None:
+        work = chain.apply(work, t)
+    if pt.discrete:
+        out = lmi_df_discrete(work, di, solver=opts.solver, gamma_tol=tol)
+    else:
+        work = chain.apply(work, FrequencyScale())
+        out = lmi_continuous(work, solver=opts.solver, gamma_tol=tol, structure="auto")
+    f = chain.level_factor
+    k = chain.invert((out.ak, out.bk, out.ck, out.dk))
+    return k, out.gamma * f, out.gamma_opt * f, out.status, out.iterations, chain.names
+
+
+# ----------------------------------------------------------------- the table
+@dataclass(frozen=True)
+class Strategy:
+    """One row of the table: a domain chain, a solver and when it applies.
+
+    ``domain`` maps the plant (``D22`` removed) to the solver's domain: ``"native"``,
+    ``"bilinear"`` (discrete -> continuous) or ``"tustin"`` (continuous -> discrete).
+    ``applies(pt, opts)`` is evaluated on the plant in that domain.
+    """
+
+    name: str
+    method: str
+    domain: str
+    applies: Callable[[Partition, SynthesisOptions], bool]
+    solve: Callable[[Partition, SynthesisOptions, float], tuple]
+    when: str
+
+
+def _regular(pt: Partition, opts: SynthesisOptions) -> bool:
+    return not any(rank_deficient(pt))
+
+
+def _singular(pt: Partition, opts: SynthesisOptions) -> bool:
+    return any(rank_deficient(pt))
+
+
+def _df(pt: Partition, opts: SynthesisOptions) -> bool:
+    return opts.structure == "auto" and disturbance_feedforward(pt) is not None
+
+
+def _lmi_domain(which: str) -> Callable[[Partition, SynthesisOptions], bool]:
+    return lambda pt, opts: opts.domain in ("auto", which)
+
+
+#: The strategies, in the order they are tried (``hinfsyn`` runs the rows of its method).
+STRATEGIES: tuple[Strategy, ...] = (
+    Strategy("riccati-discrete", "riccati", "native", lambda pt, o: pt.discrete and _regular(pt, o),
+             _riccati_regular, "discrete plant, D12/D21 of full rank"),
+    Strategy("riccati-bilinear", "riccati", "bilinear", _regular, _riccati_regular,
+             "discrete plant whose bilinear image is regular"),
+    Strategy("riccati-continuous", "riccati", "native",
+             lambda pt, o: not pt.discrete and _regular(pt, o), _riccati_regular,
+             "continuous plant, D12/D21 of full rank"),
+    Strategy("riccati-tustin", "riccati", "tustin",
+             lambda pt, o: o.domain != "continuous" and _regular(pt, o), _riccati_regular,
+             "singular continuous plant whose Tustin image is regular"),
+    Strategy("riccati-regularised", "riccati", "bilinear", _singular, _riccati_regularised,
+             "discrete plant singular after the bilinear map (approximation)"),
+    Strategy("riccati-regularised", "riccati", "native",
+             lambda pt, o: not pt.discrete and _singular(pt, o), _riccati_regularised,
+             "singular continuous plant (approximation)"),
+    Strategy("lmi-df", "lmi", "native", _df, _lmi_df, "disturbance-feedforward plant"),
+    Strategy("lmi-bilinear", "lmi", "bilinear", _lmi_domain("continuous"), _lmi_general,
+             "discrete plant, LMIs in continuous time"),
+    Strategy("lmi-discrete", "lmi", "native",
+             lambda pt, o: pt.discrete and o.domain in ("auto", "discrete"), _lmi_general,
+             "discrete plant, LMIs in discrete time"),
+    Strategy("lmi-tustin", "lmi", "tustin",
+             lambda pt, o: o.domain != "continuous" and _regular(pt, o), _lmi_general,
+             "singular continuous plant, LMIs on its regular Tustin image"),
+    Strategy("lmi-continuous", "lmi", "native",
+             lambda pt, o: not pt.discrete and not _df(pt, o), _lmi_general,
+             "continuous plant (not disturbance feedforward)"),
+)
+
+
+def _domain_chain(pt: Partition, domain: str) -> tuple[Chain, Partition] | None:
+    """The exact chain to the strategy's domain (``D22`` removed, states balanced)."""
+    chain = Chain()
+    if domain == "bilinear":
+        if not pt.discrete:
+            return None
+        work = chain.apply(pt, Bilinear(bilinear_scale(pt.dt)), RemoveD22(), Balance())
+    elif domain == "tustin":
+        if pt.discrete or not any(rank_deficient(pt)):
+            return None
+        work = chain.apply(pt, RemoveD22(), Balance())
+        work = chain.apply(work, Tustin(tustin_scale(work.A)), RemoveD22(), Balance())
+    else:
+        work = chain.apply(pt, RemoveD22(), Balance())
+    return chain, work
+
+
+def strategy_table(method: str | None = None) -> str:
+    """The table as text (rendered in the docs page "How hinfsyn works")."""
+    rows = [f"{'#':>2}  {'strategy':<20} {'method':<8} {'domain':<9} applies to"]
+    for i, s in enumerate(STRATEGIES, 1):
+        if method is None or s.method == method:
+            rows.append(f"{i:>2}  {s.name:<20} {s.method:<8} {s.domain:<9} {s.when}")
+    return "\n".join(rows)
+
+
+def run_table(P: Any, nmeas: int, ncon: int, opts: SynthesisOptions):
+    """Run the applicable strategies; ``(best, lower, attempts)`` with ``best`` as
+    ``(K, closed_loop, certificate, Candidate, strategy name)`` or ``None``."""
+    pt = partition(P, nmeas, ncon)
+    t0 = time.perf_counter()
+    attempts: list[Attempt] = []
+    best: tuple | None = None
+    lower: float | None = None
+    tol = opts.gamma_tol
+    for s in STRATEGIES:
+        if s.method != opts.method or len(attempts) >= opts.max_attempts:
+            continue
+        if time.perf_counter() - t0 > opts.time_budget:
+            break
+        if best is not None and lower is not None and best[2].norm <= lower * (1.0 + tol):
+            break
+        t1 = time.perf_counter()
+        try:
+            dom = _domain_chain(pt, s.domain)
+            if dom is None or not s.applies(dom[1], opts):
+                continue
+            chain, work = dom
+            k, claimed, low, status, levels, names = s.solve(work, opts, tol)
+            k = chain.invert(k)
+            f = chain.level_factor
+            cand = Candidate(k, claimed * f, None if low is None else low * f, status, levels,
+                             chain.names + names)
+        except (SolverError, InfeasibleError, np.linalg.LinAlgError, ValueError) as exc:
+            attempts.append(Attempt(s.name, (s.domain,), None, None, None, type(exc).__name__,
+                                    str(exc), 0, time.perf_counter() - t1))
+            log.debug("%s: %s: %s", s.name, type(exc).__name__, exc)
+            continue
+        K, cl, cert = certify(P, make_ss(*cand.k, P.dt), nmeas, ncon, cand.claimed,
+                              opts.certificate_tol, opts.max_pole_ratio)
+        ok = cert.ok
+        low = cand.lower if cand.lower is not None and cand.lower <= cert.norm else None
+        attempts.append(Attempt(s.name, cand.reductions, cand.claimed,
+                                cert.norm if ok else None, low, cand.status,
+                                "" if ok else cert.describe(), cand.levels,
+                                time.perf_counter() - t1))
+        log.debug("%s: claimed %.8g, %s", s.name, cand.claimed, cert.describe())
+        if ok and (best is None or cert.norm < best[2].norm):
+            best = (K, cl, cert, cand, s.name)
+        if ok and low is not None and (lower is None or low > lower):
+            lower = low
+    if best is not None and lower is not None and lower > best[2].norm:
+        lower = None
+    return best, lower, tuple(attempts)
