@@ -337,7 +337,7 @@ def test_tau_equal_relative_degree_is_robust(ws, model, truth_shapes, global_des
     from spatial_hinf import spatial_factor, spatial_gram
     from spatial_hinf.feedforward import _FullInformation, _paper_We, _weights
     from spatial_hinf.plant import GeneralizedPlant, _rigid_feedback, tracking_plant
-    from spatial_hinf.synthesis._common import make_ss
+    from spatial_hinf.lti import make_ss
 
     Lt = spatial_factor(spatial_gram(truth_shapes, ws.wafer, quadrature="trapezoid"))
     G = design_model(model, Ts)
@@ -395,7 +395,7 @@ def test_global_design_all_8_actuators(global_design, global_design_8):
     ``eps * 5e10``). Measured: 2.2826794818e-05 (the two-Riccati
     :func:`riccati_discrete` 2.2826794818e-05; ``sigma_min(R[1:]) = 3.6e-4``, heave is
     nearly reachable without exciting the other 8 modes), against 2.9244198724."""
-    from spatial_hinf.synthesis._common import partition
+    from spatial_hinf.lti import partition
     from spatial_hinf.synthesis.riccati import riccati_discrete
 
     d8, d4 = global_design_8, global_design

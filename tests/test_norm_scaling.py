@@ -45,7 +45,7 @@ def test_balance_states_rounding_level_column_is_a_zero():
     by the mean input/output scaling made the states 1e-8 times too small: B ~ 1e8, C ~
     1e-8, and every Riccati test failed on a plant the LMI solves.
     """
-    from spatial_hinf.synthesis._common import Partition, balance_states
+    from spatial_hinf.lti import Partition, balance_states
 
     rng = np.random.default_rng(3)
     n = 4

@@ -180,8 +180,8 @@ def test_df_certificate_is_the_returned_controllers() -> None:
     0.09725724, while its full loop has norm 0.09725737 (a dense sweep agrees): a false
     certificate by 1.3e-6. The controller is now returned snapped to the exact copy, whose
     full loop matches the certificate."""
-    from spatial_hinf.synthesis._common import partition, ss_data
-    from spatial_hinf.synthesis.lmi import disturbance_feedforward
+    from spatial_hinf.lti import partition, ss_data
+    from spatial_hinf.synthesis.certificate import disturbance_feedforward
 
     P, nm, nc = random_plant(377)
     pt = partition(P, nm, nc)

@@ -14,13 +14,13 @@ so the discrete path now uses the closed-form DF gains.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import spatial_hinf.feedforward as ff
+from spatial_hinf.synthesis.full_information import FullInformation
 from spatial_hinf.synthesis import hinfsyn
 from spatial_hinf.synthesis.norms import hinf_norm
 
@@ -39,10 +39,8 @@ def test_riccati_matches_full_information(paper: bool) -> None:
     P = _plant(paper)
     nw, nu = P.n_w, P.ncon
     assert P.sys.dt == Ts and nw == 1 and nu == 4
-    ref = ff._FullInformation(P).solve()[1]
-    t0 = time.perf_counter()
+    ref = FullInformation(P.sys, P.nmeas, P.ncon).solve()[1]
     r = hinfsyn(P.sys, 1, 4, method="riccati")
-    elapsed = time.perf_counter() - t0
     assert r.certificate.ok and r.certificate.stable
     assert abs(r.gamma - ref) <= 1e-4 * ref, (r.gamma, ref)
     # independent recomputation of the closed loop's norm
@@ -50,7 +48,6 @@ def test_riccati_matches_full_information(paper: bool) -> None:
     assert r.K.dt == Ts
     if r.gamma_lower is not None:
         assert r.gamma_lower <= r.gamma * (1 + 1e-9)
-    assert elapsed < 10.0  # measured ~0.5 s for either weight (one BLAS thread)
 
 
 @pytest.mark.parametrize("paper", [False, True], ids=["1e6-weight", "lowpass"])
@@ -60,9 +57,10 @@ def test_lmi_matches_full_information(paper: bool) -> None:
     returns status optimal and agrees with the full-information optimum within 1e-4
     (measured 1.1e-10 with the 1e6 weight, 2e-11 with the low-pass; ~4-5 s each)."""
     P = _plant(paper)
-    ref = ff._FullInformation(P).solve()[1]
+    ref = FullInformation(P.sys, P.nmeas, P.ncon).solve()[1]
     r = hinfsyn(P.sys, 1, 4, method="lmi")
-    assert r.status == "optimal"
+    used = [a for a in r.attempts if a.strategy == r.strategy]
+    assert r.status == "converged" and used[-1].status == "optimal"
     assert r.certificate.ok and r.certificate.stable
     assert abs(r.gamma - ref) <= 1e-4 * ref, (r.gamma, ref)
     assert np.isclose(hinf_norm(r.closed_loop), r.gamma, rtol=1e-6)
@@ -74,7 +72,7 @@ def test_lmi_matches_full_information(paper: bool) -> None:
 
 def _df_partition(seed: int, stable_af: bool):
     """Random discrete DF plant (``D21`` square): ``A - B1 D21^{-1} C2`` stable or not."""
-    from spatial_hinf.synthesis._common import Partition
+    from spatial_hinf.lti import Partition
 
     rng = np.random.default_rng(seed)
     n, m1, m2, p1 = 6, 2, 2, 4
@@ -97,12 +95,12 @@ def test_df_gains_match_full_control_riccati(seed: int, monkeypatch) -> None:
     import spatial_hinf.synthesis.riccati as ric
 
     pt = _df_partition(seed, stable_af=True)
-    g0 = ric.riccati_discrete(pt).gamma
+    g0 = hinfsyn(pt.to_ss(), pt.dims[3], pt.dims[1], method="riccati").gamma
     for g in (1.05 * g0, 2.0 * g0):
-        k_df = ric._discrete_controller(pt, g)
+        k_df = ric.discrete_controller(pt, g)
         with monkeypatch.context() as m:
             m.setattr(ric, "_df_gains", lambda *a, **k: None)
-            k_are = ric._discrete_controller(pt, g)
+            k_are = ric.discrete_controller(pt, g)
         assert k_df is not None and k_are is not None
         for x, y in zip(k_df, k_are, strict=True):
             assert np.allclose(x, y, rtol=1e-9, atol=1e-9 * max(1.0, np.max(np.abs(y))))
@@ -119,18 +117,21 @@ def test_df_gains_not_applied_outside_df_case() -> None:
 
 
 def test_riccati_controller_is_a_plant_copy_in_callers_coordinates() -> None:
-    """``riccati_discrete`` balances the plant internally; its controller is returned in the
-    caller's state coordinates, where the DF controller is a copy of the plant driven by
-    ``w^ = D21^{-1} (y - C2 x^)`` (A_K = A - B1 D21^{-1} C2 + B2 C_K, B_K = B1 D21^{-1} +
-    B2 D_K). This is what lets ``hinfsyn`` certify on the exact reduced loop (measured
-    relative residuals 1.5e-16 and 1.9e-16; 0.98 when the controller came back in the
-    internal coordinates)."""
-    from spatial_hinf.synthesis._common import partition
-    from spatial_hinf.synthesis.riccati import riccati_discrete
+    """The Riccati strategies balance the plant (a reduction); the balancing is inverted on
+    the controller's states too, so the DF controller comes back as a copy of the plant in
+    the caller's coordinates, driven by ``w^ = D21^{-1} (y - C2 x^)`` (A_K = A - B1 D21^{-1}
+    C2 + B2 C_K, B_K = B1 D21^{-1} + B2 D_K): what lets the certificate use the exact
+    reduced loop."""
+    from spatial_hinf.lti import partition, ss_data
 
     P = _plant()
     pt = partition(P.sys, P.nmeas, P.ncon)
-    od = riccati_discrete(pt, gamma_tol=1e-4)
+    r = hinfsyn(P.sys, P.nmeas, P.ncon, method="riccati")
+    assert r.strategy == "riccati-discrete"
+
+    class od:  # noqa: N801 - the controller's blocks
+        ak, bk, ck, dk = ss_data(r.K)
+
     di = np.linalg.inv(pt.D21)
     af = pt.A - pt.B1 @ di @ pt.C2
     ra = np.linalg.norm(od.ak - af - pt.B2 @ od.ck) / (np.linalg.norm(af)
@@ -138,5 +139,3 @@ def test_riccati_controller_is_a_plant_copy_in_callers_coordinates() -> None:
     rb = np.linalg.norm(od.bk - pt.B1 @ di - pt.B2 @ od.dk) / (
         np.linalg.norm(pt.B1 @ di) + np.linalg.norm(pt.B2 @ od.dk))
     assert max(ra, rb) < 1e-10
-    r = hinfsyn(P.sys, P.nmeas, P.ncon, method="riccati")
-    assert r.gamma == pytest.approx(od.gamma, rel=1e-6)

@@ -61,6 +61,11 @@ class SynthesisOptions:
         eigenvalue is above ``-psd_rtol`` times its scale (the larger of its norm and the
         natural scale ``||Q|| / ||A||`` of its equation): rounding of a backward-stable
         solver is ``O(eps cond)``, far below 1e-8 on well-scaled plants.
+    lmi_bound_rtol : float
+        The lower bound an LMI strategy justifies is its elimination optimum times
+        ``1 - lmi_bound_rtol``: the SDP solver's optimum carries its stopping tolerances
+        (relative gap 1e-8 on the scaled problem) and the strictness margin of the
+        inequalities, which measured up to about 1e-5 relative against certified optima.
     max_pole_ratio : float
         Largest closed-loop to plant pole-modulus ratio a continuous certificate accepts:
         the loop's norm is evaluated with relative rounding ~ 1e-16 times that ratio.
@@ -78,6 +83,7 @@ class SynthesisOptions:
     max_attempts: int = 8
     time_budget: float = 600.0
     psd_rtol: float = 1e-8
+    lmi_bound_rtol: float = 1e-5
     max_pole_ratio: float = 1e10
 
     def __post_init__(self) -> None:
@@ -85,7 +91,7 @@ class SynthesisOptions:
             raise fail("method", "one of ['lmi', 'riccati']", repr(self.method))
         object.__setattr__(self, "method", self.method.lower())
         for name, lo, hi in (("gamma_tol", 0.0, 1.0), ("regularisation", 0.0, 1.0),
-                             ("psd_rtol", 0.0, 1.0)):
+                             ("psd_rtol", 0.0, 1.0), ("lmi_bound_rtol", 0.0, 1.0)):
             _check_real(name, getattr(self, name), lo, hi)
         if self.cert_tol is not None:
             _check_real("cert_tol", self.cert_tol, 0.0, 1.0)

@@ -82,7 +82,9 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
     count = 0
 
     def run(g: float) -> bool:
-        """Evaluate ``g``; True when its controller certified (the level is achieved)."""
+        """Evaluate ``g``; True when its controller is certified with a norm at most ``g``
+        (the level is achieved; a norm inside the certificate's slack above ``g`` makes the
+        controller a candidate, but does not demonstrate the level)."""
         nonlocal count
         count += 1
         out = evaluate(g)
@@ -92,7 +94,7 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
             best[:] = [out.norm, out.controller]
         if out.rejected:
             rejected.append(g)
-        return bool(np.isfinite(out.norm))
+        return bool(out.norm <= g)
 
     g = float(g0)
     for _ in range(MAX_BRACKET):

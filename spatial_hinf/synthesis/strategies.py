@@ -136,7 +136,9 @@ def _riccati_regular(pt: Partition, opts: SynthesisOptions, tol: float):
     res, names = riccati_search(pt, opts, tol)
     if res is None:
         raise SolverError("no level certified" + _last(res))
-    return res.controller, res.norm, res.lower, "converged", res.levels, names
+    done = res.lower is not None and res.norm <= res.lower * (1.0 + tol)
+    return (res.controller, res.norm, res.lower, "converged" if done else "bracket-open",
+            res.levels, names)
 
 
 def _riccati_regularised(pt: Partition, opts: SynthesisOptions, tol: float):
@@ -165,15 +167,20 @@ def _last(res: Any) -> str:
 
 
 # ----------------------------------------------------------------- LMI solves
+#: Relative accuracy of the Riccati pre-design that sets an LMI's z scale and coordinates:
+#: the LMI then sees an optimum within 1e-3 of one, and coordinates of a level that close.
+PREDESIGN_TOL = 1e-3
+
+
 def _predesign(pt: Partition, opts: SynthesisOptions):
-    """A coarse certified Riccati design on ``pt`` (tolerance 1e-2): the z scale and the
-    closed-loop Gramian coordinates of the LMI. ``None`` if none certifies."""
-    coarse = replace(opts, max_levels=min(opts.max_levels, 20))
+    """A coarse certified Riccati design on ``pt`` (:data:`PREDESIGN_TOL`): the z scale and
+    the coordinates of the LMI. ``None`` if none certifies."""
+    coarse = replace(opts, max_levels=min(opts.max_levels, 24))
     try:
         if not any(rank_deficient(pt)):
-            res, _ = riccati_search(pt, coarse, 1e-2)
+            res, _ = riccati_search(pt, coarse, PREDESIGN_TOL)
         else:
-            res, _ = riccati_search(pt, coarse, 1e-2, eps=1e-4)
+            res, _ = riccati_search(pt, coarse, PREDESIGN_TOL, eps=1e-4)
     except (np.linalg.LinAlgError, ValueError, SolverError):
         return None
     return res
@@ -198,9 +205,16 @@ def _lmi_general(pt: Partition, opts: SynthesisOptions, tol: float):
         work = chain.apply(work, FrequencyScale())
     out = lmi_continuous(work, solver=opts.solver, gamma_tol=tol, discrete=pt.discrete,
                          structure="general")
+    return _lmi_answer(chain, out, opts)
+
+
+def _lmi_answer(chain: Chain, out: Any, opts: SynthesisOptions) -> tuple:
+    """An LMI outcome in the units of the strategy's plant; the lower bound it justifies is
+    the elimination optimum less the solver's accuracy (:attr:`SynthesisOptions.lmi_bound_rtol`)."""
     f = chain.level_factor
     k = chain.invert((out.ak, out.bk, out.ck, out.dk))
-    return k, out.gamma * f, out.gamma_opt * f, out.status, out.iterations, chain.names
+    low = out.gamma_opt * f * (1.0 - opts.lmi_bound_rtol)
+    return k, out.gamma * f, low, out.status, out.iterations, chain.names
 
 
 def _x_coordinates(work: Partition, g: float) -> Congruence | None:
@@ -238,9 +252,7 @@ def _lmi_df(pt: Partition, opts: SynthesisOptions, tol: float):
     else:
         work = chain.apply(work, FrequencyScale())
         out = lmi_continuous(work, solver=opts.solver, gamma_tol=tol, structure="auto")
-    f = chain.level_factor
-    k = chain.invert((out.ak, out.bk, out.ck, out.dk))
-    return k, out.gamma * f, out.gamma_opt * f, out.status, out.iterations, chain.names
+    return _lmi_answer(chain, out, opts)
 
 
 # ----------------------------------------------------------------- the table
@@ -249,7 +261,9 @@ class Strategy:
     """One row of the table: a domain chain, a solver and when it applies.
 
     ``domain`` maps the plant (``D22`` removed) to the solver's domain: ``"native"``,
-    ``"bilinear"`` (discrete -> continuous) or ``"tustin"`` (continuous -> discrete).
+    ``"bilinear"`` (discrete -> continuous; ``"bilinear-singular"``: only for a plant that
+    is singular in discrete time) or ``"tustin"`` (continuous -> discrete, singular
+    continuous plants only).
     ``applies(pt, opts)`` is evaluated on the plant in that domain.
     """
 
@@ -273,8 +287,14 @@ def _df(pt: Partition, opts: SynthesisOptions) -> bool:
     return opts.structure == "auto" and disturbance_feedforward(pt) is not None
 
 
+def _general(pt: Partition, opts: SynthesisOptions) -> bool:
+    """The two-matrix elimination LMIs apply unless the plant is disturbance feedforward
+    (then their ``S`` is unbounded at the optimum, and the one-matrix LMI is exact)."""
+    return not _df(pt, opts)
+
+
 def _lmi_domain(which: str) -> Callable[[Partition, SynthesisOptions], bool]:
-    return lambda pt, opts: opts.domain in ("auto", which)
+    return lambda pt, opts: opts.domain in ("auto", which) and _general(pt, opts)
 
 
 #: The strategies, in the order they are tried (``hinfsyn`` runs the rows of its method).
@@ -289,8 +309,9 @@ STRATEGIES: tuple[Strategy, ...] = (
     Strategy("riccati-tustin", "riccati", "tustin",
              lambda pt, o: o.domain != "continuous" and _regular(pt, o), _riccati_regular,
              "singular continuous plant whose Tustin image is regular"),
-    Strategy("riccati-regularised", "riccati", "bilinear", _singular, _riccati_regularised,
-             "discrete plant singular after the bilinear map (approximation)"),
+    Strategy("riccati-regularised", "riccati", "bilinear-singular", _singular,
+             _riccati_regularised,
+             "discrete plant singular in both domains (approximation)"),
     Strategy("riccati-regularised", "riccati", "native",
              lambda pt, o: not pt.discrete and _singular(pt, o), _riccati_regularised,
              "singular continuous plant (approximation)"),
@@ -298,22 +319,21 @@ STRATEGIES: tuple[Strategy, ...] = (
     Strategy("lmi-bilinear", "lmi", "bilinear", _lmi_domain("continuous"), _lmi_general,
              "discrete plant, LMIs in continuous time"),
     Strategy("lmi-discrete", "lmi", "native",
-             lambda pt, o: pt.discrete and o.domain in ("auto", "discrete"), _lmi_general,
+             lambda pt, o: pt.discrete and _lmi_domain("discrete")(pt, o), _lmi_general,
              "discrete plant, LMIs in discrete time"),
     Strategy("lmi-tustin", "lmi", "tustin",
-             lambda pt, o: o.domain != "continuous" and _regular(pt, o), _lmi_general,
-             "singular continuous plant, LMIs on its regular Tustin image"),
-    Strategy("lmi-continuous", "lmi", "native",
-             lambda pt, o: not pt.discrete and not _df(pt, o), _lmi_general,
-             "continuous plant (not disturbance feedforward)"),
+             lambda pt, o: o.domain != "continuous" and _regular(pt, o) and _general(pt, o),
+             _lmi_general, "singular continuous plant, LMIs on its regular Tustin image"),
+    Strategy("lmi-continuous", "lmi", "native", lambda pt, o: not pt.discrete and _general(pt, o),
+             _lmi_general, "continuous plant"),
 )
 
 
 def _domain_chain(pt: Partition, domain: str) -> tuple[Chain, Partition] | None:
     """The exact chain to the strategy's domain (``D22`` removed, states balanced)."""
     chain = Chain()
-    if domain == "bilinear":
-        if not pt.discrete:
+    if domain in ("bilinear", "bilinear-singular"):
+        if not pt.discrete or (domain == "bilinear-singular" and not any(rank_deficient(pt))):
             return None
         work = chain.apply(pt, Bilinear(bilinear_scale(pt.dt)), RemoveD22(), Balance())
     elif domain == "tustin":
