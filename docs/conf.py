@@ -23,6 +23,27 @@ sys.path.insert(0, str(HERE.parent))  # the checkout, in case the package is not
 import spatial_hinf  # noqa: E402
 
 # -- project -----------------------------------------------------------------
+# the strategy table and an attempts table of a real plant, rendered from the code
+_GEN = HERE / "_generated"
+_GEN.mkdir(exist_ok=True)
+
+
+def _render_engine_tables() -> None:
+    import control
+
+    from spatial_hinf.synthesis import hinfsyn
+    from spatial_hinf.synthesis.strategies import strategy_table
+
+    (_GEN / "strategies.txt").write_text(strategy_table() + "\n")
+    s = control.tf("s")
+    ws = ((s / 2 ** 0.5 + 2) / (s + 1e-4)) ** 2
+    P = control.ss(control.augw(10 / ((s + 1) * (0.1 * s + 1)), ws, control.tf(0.2, 1)))
+    lines = [hinfsyn(P, 1, 1, method=m).report() for m in ("riccati", "lmi")]
+    (_GEN / "attempts.txt").write_text("\n\n".join(lines) + "\n")
+
+
+_render_engine_tables()
+
 project = "spatial_hinf"
 author = "spatial_hinf developers"
 copyright = "2026, spatial_hinf developers"

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ._validate import as_points, fail
-from .spatial import Disc, Polygon, Rectangle, _check_domain
+from .spatial import Disc, Polygon, Rectangle, check_domain
 
 __all__ = ["plot_mode_shapes"]
 
@@ -81,7 +81,7 @@ def plot_mode_shapes(shapes: Callable[[np.ndarray], np.ndarray],
     dom = getattr(shapes, "domain", None) if domain is None else domain
     if dom is None:
         raise fail("domain", "a Rectangle, Disc or Polygon to plot over", "None")
-    dom = _check_domain(dom)
+    dom = check_domain(dom)
     if not isinstance(n, (int, np.integer)) or n < 2:
         raise fail("n", "an integer >= 2", repr(n))
     x0, y0, x1, y1 = dom.bounds()
@@ -122,7 +122,7 @@ def plot_mode_shapes(shapes: Callable[[np.ndarray], np.ndarray],
         ax.contour(X, Y, Z, levels=9, colors="0.3", linewidths=0.4)
         _outline(ax, dom, Circle, MplPolygon, edgecolor="k", linewidth=1.0)
         if wafer is not None:
-            _outline(ax, _check_domain(wafer), Circle, MplPolygon, edgecolor="tab:green",
+            _outline(ax, check_domain(wafer), Circle, MplPolygon, edgecolor="tab:green",
                      linewidth=1.5, linestyle="--", label="wafer")
         if sxy is not None:
             ax.plot(sxy[:, 0], sxy[:, 1], "k.", markersize=4, label="sensors")

@@ -1,7 +1,7 @@
 """Global and local preview H-infinity feedforward (paper Sec. 4-5, eqs. 5-9).
 
 The design minimises ``||W_e C_perf (E_ref z^-tau - N Q) W_r0||_inf`` over stable
-``Q`` and returns ``K = M Q`` (DESIGN.md section 7), where ``G_eta = N M^{-1}``:
+``Q`` and returns ``K = M Q`` (docs "How hinfsyn works", traps), where ``G_eta = N M^{-1}``:
 
 * global (paper Sec. 4): ``C_perf = Lt`` with ``Lt^T Lt = Upsilon`` (Lemma 1,
   eq. 6), ``E_ref = Lt E_0`` -- the weighted spatial induced norm of eq. (7);
@@ -35,8 +35,8 @@ from .lti import bilinear_c2d, dc_gain, dlsim, make_ss, p11_peak, spectral_bound
 from .modal import ModalModel
 from .plant import (
     GeneralizedPlant,
-    _discrete_weight,
-    _rigid_feedback,
+    discrete_weight,
+    rigid_feedback,
     coprime_factors,
     design_model,
     lowpass2,
@@ -67,7 +67,7 @@ DEFAULT_BOOST = (300.0, 0.3, 2)
 def default_reference_weight() -> control.StateSpace:
     """The default ``W_r0``: 1 kHz low-pass times ``((s + 2pi 300)/(s + 2pi 0.3))^2``.
 
-    DC gain 1e6. DESIGN.md section 7, trap 4: the literal paper weight ``f_1``
+    DC gain 1e6. docs "How hinfsyn works", trap 4: the literal paper weight ``f_1``
     (:func:`spatial_hinf.plant.lowpass2`) leaves low frequencies unconstrained and
     accepts a percent-level static error; this boost forces accurate low-frequency
     tracking (paper Sec. 4.2: shape ``f_i`` like the reference spectrum).
@@ -95,7 +95,7 @@ def _inverse(sys: control.StateSpace) -> control.StateSpace:
 def _weights(W_r0: Any, paper_weights: bool, Ts: float) -> tuple[Any, Any, Any]:
     """``(W_f, W_u, prefilter)`` in discrete time for the tracking plant."""
     if W_r0 is not None:
-        return _discrete_weight("W_r0", W_r0, Ts, siso=True), None, None
+        return discrete_weight("W_r0", W_r0, Ts, siso=True), None, None
     lp = control.sample_system(lowpass2(1000.0), Ts, method="zoh")
     if paper_weights:
         return lp, None, None
@@ -145,7 +145,7 @@ class FeedforwardDesign:
         Sample time.
     half_sample : bool
         Feed the reference ``tau + 1/2`` samples ahead (sampling zeros cancelled,
-        DESIGN.md section 7, trap 5).
+        docs "How hinfsyn works", trap 5).
     method, status : str
         Solver used and its status (``"fast"``: ``"converged"``, or
         ``"converged_regularised"`` when ``tau`` is below the relative degree of
@@ -316,9 +316,10 @@ def _certify(plant: GeneralizedPlant, Q: control.StateSpace, M: control.StateSpa
              claimed: float, tol: float) -> tuple[control.StateSpace, Certificate]:
     """Q and M (hence K) stable, and F_l(P, Q) certified by the synthesis certificate.
 
-    Returns the controller as certified (a plant copy is snapped to the exact copy, see
-    :func:`spatial_hinf.synthesis.certificate.certify`) and the certificate. A claim of 0
-    (exact inversion) is checked against rounding level: 1e-4 of ``||P11||``.
+    Q is an exact plant copy by construction (``y = w``), judged on the exact reduced loop
+    with its own matrices (:func:`spatial_hinf.synthesis.certificate.certify`,
+    ``snap=False``). A claim of 0 (exact inversion) is checked against rounding level: 1e-4
+    of ``||P11||``.
     """
     for name, s in (("Q", Q), ("M", M)):
         rho = spectral_bound(np.asarray(s.A, dtype=float), True)
@@ -327,7 +328,7 @@ def _certify(plant: GeneralizedPlant, Q: control.StateSpace, M: control.StateSpa
                                    "the feedforward would diverge")
     floor = 1e-4 * p11_peak(plant.sys, plant.n_w, plant.n_z) if claimed == 0.0 else 0.0
     Q, _, cert = certify(plant.sys, Q, plant.nmeas, plant.ncon, max(claimed, floor), tol,
-                         np.inf)
+                         np.inf, snap=False)
     if not cert.ok:
         raise CertificateError(f"closed loop failed verification: {cert.describe()}")
     return Q, cert
@@ -350,10 +351,10 @@ def _design(kind: str, model: ModalModel, C_perf: np.ndarray, E_ref: np.ndarray,
     G = design_model(model, Ts, cancel_sampling_zeros=cancel_sampling_zeros)
     Wf, Wu, pre = _weights(W_r0, paper_weights, Ts)
     if isinstance(W_e, (control.StateSpace, control.TransferFunction)):
-        We = _discrete_weight("W_e", control.ss(W_e), Ts, siso=False)
+        We = discrete_weight("W_e", control.ss(W_e), Ts, siso=False)
     else:
         We = as_array("W_e", W_e, shape=(None, C_perf.shape[0]))
-    F = _rigid_feedback(model, G) if F is None else F
+    F = rigid_feedback(model, G) if F is None else F
     N, M = coprime_factors(G, F)
     plant = tracking_plant(N, C_perf, E_ref, W_f=Wf, W_e=We, tau=int(tau), W_u=Wu)
     t0 = time.perf_counter()

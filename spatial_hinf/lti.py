@@ -8,7 +8,7 @@ paper or simulations: :mod:`spatial_hinf.synthesis`, :mod:`spatial_hinf.plant`,
 (``lft`` is *the* lower linear fractional transformation of the package, re-exported
 as ``spatial_hinf.synthesis.lft``).
 
-Conventions (DESIGN section 2, as python-control / SLICOT): the plant has inputs
+Conventions (docs "Conventions", as python-control / SLICOT): the plant has inputs
 ``[w; u]`` and outputs ``[z; y]``; the last ``ncon`` inputs are controls, the
 last ``nmeas`` outputs are measurements and the controller closes ``u = K y``::
 
@@ -350,7 +350,7 @@ def balanced_pair(pt: Partition, wc: np.ndarray, wo: np.ndarray, reg: float) -> 
     ``wc`` transforms like a controllability Gramian (``T^{-1} wc T^{-T}``) and ``wo`` like
     an observability Gramian (``T^T wo T``); both are first regularised by ``reg`` times
     their largest eigenvalue. Used with closed-loop Gramians and with the ``(R, S)`` pair
-    of the elimination LMI (DESIGN section 7, trap 7). ``None`` if either is not PD.
+    of the elimination LMI (docs "How hinfsyn works", trap 7). ``None`` if either is not PD.
     """
     n = pt.n
     mats = []

@@ -3,7 +3,7 @@
 Building blocks, each exact (no approximation is introduced anywhere):
 
 * :func:`design_model` -- the ZOH model ``G_eta`` of eq. (2) with modal outputs,
-  optionally with its sampling zeros cancelled per mode (DESIGN.md section 7, trap 2);
+  optionally with its sampling zeros cancelled per mode (docs "How hinfsyn works", trap 2);
 * :func:`coprime_factors` -- ``G_eta = N M^{-1}`` from a stabilising state feedback
   (trap 1), so that ``K = M Q`` with ``Q`` stable parametrises every stable ``K``
   with ``G_eta K`` stable;
@@ -166,7 +166,7 @@ def reference_weight(fc: float = 1000.0, f_boost: float = 300.0, f_low: float = 
                      order: int = 2) -> control.StateSpace:
     """Low-frequency boosted reference weight ``f_1(s) ((s + w_b)/(s + w_l))^order``.
 
-    DESIGN.md section 7, trap 4: the literal ``f_1`` leaves low frequencies
+    docs "How hinfsyn works", trap 4: the literal ``f_1`` leaves low frequencies
     unconstrained; shaping ``W_r0`` like the reference spectrum (paper Sec. 4.2,
     below eq. 8) with a DC gain of ``(f_boost / f_low)^order`` (1e6 by default)
     forces accurate low-frequency tracking.
@@ -201,7 +201,7 @@ def reference_weight(fc: float = 1000.0, f_boost: float = 300.0, f_low: float = 
     return tf_ss(num, den)
 
 
-def _discrete_weight(name: str, W: Any, Ts: float, siso: bool) -> control.StateSpace:
+def discrete_weight(name: str, W: Any, Ts: float, siso: bool) -> control.StateSpace:
     """Validate a weight (stable; SISO if asked) and return it discrete (ZOH) at ``Ts``."""
     if isinstance(W, control.TransferFunction):
         W = control.ss(W)
@@ -257,7 +257,7 @@ def design_model(model: ModalModel, Ts: float, *,
     With ``cancel_sampling_zeros`` every mode's ZOH transfer
     ``(b_1 z + b_0) / (z^2 + a_1 z + a_0)`` is replaced by ``(b_1 + b_0) z / (...)``:
     the sampling zero near ``z = -1`` is removed with DC gain and relative degree
-    kept (DESIGN.md section 7, trap 2). Only the output rows change; the state
+    kept (docs "How hinfsyn works", trap 2). Only the output rows change; the state
     matrices stay the exact ZOH ones, so ``M`` of :func:`coprime_factors` is an
     exact copy of the design model's dynamics (trap 6). The cancelled model leads
     the true ZOH response by half a sample (trap 5).
@@ -311,7 +311,7 @@ def design_model(model: ModalModel, Ts: float, *,
     return make_ss(A, B, C, np.zeros((n, model.n_inputs)), Ts)
 
 
-def _rigid_feedback(model: ModalModel, G: control.StateSpace,
+def rigid_feedback(model: ModalModel, G: control.StateSpace,
                     bandwidth_hz: float = 30.0) -> np.ndarray:
     """Stabilising state feedback acting on the rigid-body states only.
 
@@ -341,7 +341,7 @@ def _rigid_feedback(model: ModalModel, G: control.StateSpace,
 def coprime_factors(G: control.StateSpace, F: np.ndarray) -> tuple[control.StateSpace, ...]:
     """Right coprime factors ``G = N M^{-1}`` from a stabilising state feedback ``F``.
 
-    Zhou, Doyle & Glover (1996), Sec. 5.4; DESIGN.md section 7, trap 1.
+    Zhou, Doyle & Glover (1996), Sec. 5.4; docs "How hinfsyn works", trap 1.
 
     ``M = (A + B F, B, F, I)`` and ``N = (A + B F, B, C, D + ...)`` (DESIGN.md
     section 7, trap 1). By the Bezout identity ``{K stable : G K stable} =
@@ -389,7 +389,7 @@ def tracking_plant(N: control.StateSpace, C_perf: np.ndarray, E_ref: np.ndarray,
     """Preview tracking plant ``z = W_e (E_ref z^-tau W w - C_perf N u)``.
 
     With ``commute`` (``W_f`` SISO, applied to every reference channel) the weight
-    is moved off the measurement (DESIGN.md section 7, last paragraph):
+    is moved off the measurement (docs "How hinfsyn works", trap 1):
     ``z = W_e (E_ref z^-tau W_f w - C_perf N (W_f I) u)``, ``y = w``, which has the
     same closed loop ``W_e (E_ref z^-tau - C_perf N Q) W_f`` for every ``Q``
     and makes the problem a disturbance-feedforward one (``D21 = I``). Otherwise
@@ -412,7 +412,7 @@ def tracking_plant(N: control.StateSpace, C_perf: np.ndarray, E_ref: np.ndarray,
         advanced by ``k = min(tau, r)`` samples and the reference delayed by
         ``tau - k`` (exact: the closed loop is multiplied by the all-pass ``z^k``).
         For ``tau >= r``, ``D12`` is the leading Markov parameter ``C A^(r-1) B``
-        (full rank, a regular problem, DESIGN.md section 7, trap 3); for
+        (full rank, a regular problem, docs "How hinfsyn works", trap 3); for
         ``tau < r`` (less preview than the plant's delay, paper Sec. 5.2 uses
         ``tau = 5 >= r = 2``) the problem is singular, ``D12 = 0`` (to rounding),
         but well posed.
@@ -583,11 +583,11 @@ def preview_plant(model: ModalModel, *, Lt: np.ndarray, W_r0: Any, W_e: Any, tau
         raise fail("rigid", "'coprime'", repr(rigid))
     Ts = check_positive("Ts", Ts)
     G = design_model(model, Ts, cancel_sampling_zeros=cancel_sampling_zeros)
-    Wf = _discrete_weight("W_r0", W_r0, Ts, siso=True)
+    Wf = discrete_weight("W_r0", W_r0, Ts, siso=True)
     We = W_e if isinstance(W_e, control.StateSpace) else as_array("W_e", W_e, shape=(None, n))
     if isinstance(We, control.StateSpace):
-        We = _discrete_weight("W_e", We, Ts, siso=False)
-    F = _rigid_feedback(model, G) if F is None else F
+        We = discrete_weight("W_e", We, Ts, siso=False)
+    F = rigid_feedback(model, G) if F is None else F
     N, M = coprime_factors(G, F)
     P = tracking_plant(N, Lt, Lt[:, refs], W_f=Wf, W_e=We, tau=int(tau))
     return GeneralizedPlant(P.sys, P.nmeas, P.ncon,

@@ -70,7 +70,7 @@ import scipy.spatial
 from scipy.optimize import brentq, minimize_scalar
 
 from ._validate import as_array, as_points, check_positive, fail, readonly
-from .spatial import Rectangle, _check_domain, _Domain
+from .spatial import Rectangle, check_domain, Domain
 
 __all__ = ["ModeShapes", "ShapeFit", "complete_shapes", "beam_function", "beam_roots"]
 
@@ -292,7 +292,7 @@ class ModeShapes:
         is out of range.
     """
 
-    domain: _Domain
+    domain: Domain
     origin: np.ndarray
     scale: float
     affine: np.ndarray
@@ -308,7 +308,7 @@ class ModeShapes:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        _check_domain(self.domain)
+        check_domain(self.domain)
         A = as_array("affine", self.affine, shape=(3, None))
         n_m = A.shape[1]
         set_(self, "affine", readonly(A))
@@ -600,7 +600,7 @@ def complete_shapes(model: Any, *, method: str = "best", smoothing: str | float 
         if np.any(hi - lo <= 0):
             raise fail("model.sensor_xy", "sensors spanning a 2-D region", "collinear sensors")
         domain = Rectangle(lo[0], lo[1], hi[0], hi[1])
-    domain = _check_domain(domain)
+    domain = check_domain(domain)
     domain.check_inside("model.sensor_xy", xy)
     if n_basis is not None:
         if isinstance(n_basis, (bool, np.bool_)) or not isinstance(n_basis, (int, np.integer)):

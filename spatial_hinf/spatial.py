@@ -110,7 +110,7 @@ def _tensor(x: np.ndarray, wx: np.ndarray, y: np.ndarray, wy: np.ndarray):
     return np.column_stack([X.ravel(), Y.ravel()]), np.outer(wx, wy).ravel()
 
 
-class _Domain:
+class Domain:
     """Mixin with the shared parts of every domain."""
 
     def bounds(self) -> tuple[float, float, float, float]:  # pragma: no cover - abstract
@@ -166,7 +166,7 @@ class _Domain:
 
 # --------------------------------------------------------------------- domains
 @dataclass(frozen=True)
-class Rectangle(_Domain):
+class Rectangle(Domain):
     """Axis-aligned rectangle ``x0 <= x <= x1``, ``y0 <= y <= y1`` (metres).
 
     A domain ``D`` of the spatial norm (paper Sec. 4.1, eq. 6), e.g. the whole
@@ -253,7 +253,7 @@ class Rectangle(_Domain):
 
 
 @dataclass(frozen=True)
-class Disc(_Domain):
+class Disc(Domain):
     """Disc ``|rho - center| <= radius`` (metres), e.g. the wafer of paper Fig. 2.
 
     Parameters
@@ -379,7 +379,7 @@ def _ear_clip(v: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class Polygon(_Domain):
+class Polygon(Domain):
     """Simple (non-self-intersecting) polygon, e.g. a region of the stage.
 
     A domain ``D`` of the spatial norm (paper Sec. 4.1, eq. 6) for any
@@ -509,8 +509,8 @@ class Polygon(_Domain):
 _DOMAIN_TYPES = (Rectangle, Disc, Polygon)
 
 
-def _check_domain(domain: Any) -> _Domain:
-    if not isinstance(domain, _Domain):
+def check_domain(domain: Any) -> Domain:
+    if not isinstance(domain, Domain):
         raise fail("domain", "a Rectangle, Disc or Polygon", type(domain).__name__)
     return domain
 
@@ -600,7 +600,7 @@ def spatial_gram(shapes: Callable[[np.ndarray], np.ndarray], domain: Any, *,
         values of the wrong shape or NaN/inf, or ``weight`` is non-positive or
         non-finite somewhere on the domain.
     """
-    dom = _check_domain(domain)
+    dom = check_domain(domain)
     pts, w = dom.quadrature(quadrature, n)
     G = None
     for sl in _chunks(pts.shape[0]):
@@ -731,7 +731,7 @@ def spatial_norm(signal: Callable[[np.ndarray], np.ndarray], domain: Any, *,
     For ``s(rho, k) = L(rho) e_eta(k)`` this equals ``||Lt e_eta||_2`` with
     ``Lt = spatial_factor(spatial_gram(L, domain, weight=weight))`` (Lemma 1).
     """
-    dom = _check_domain(domain)
+    dom = check_domain(domain)
     pts, w = dom.quadrature(quadrature, n)
     total = 0.0
     for sl in _chunks(pts.shape[0]):

@@ -233,7 +233,7 @@ def wafer_tracking_plant(weight: str = "1e6", tau: int = 5):
         Preview samples.
     """
     import spatial_hinf.feedforward as ff
-    from spatial_hinf.plant import _rigid_feedback, coprime_factors, design_model, tracking_plant
+    from spatial_hinf.plant import rigid_feedback, coprime_factors, design_model, tracking_plant
     from spatial_hinf.spatial import spatial_factor, spatial_gram
     from spatial_hinf.wafer_stage import WaferStage
 
@@ -244,7 +244,7 @@ def wafer_tracking_plant(weight: str = "1e6", tau: int = 5):
     Lt = spatial_factor(spatial_gram(lambda xy: ws.truth_shapes(xy, 9), ws.wafer,
                                      quadrature="trapezoid"))
     G = design_model(mc, TS)
-    N, _ = coprime_factors(G, _rigid_feedback(mc, G))
+    N, _ = coprime_factors(G, rigid_feedback(mc, G))
     Wf, Wu, _ = ff._weights(None, weight == "lowpass", TS)
     P = tracking_plant(N, Lt, Lt[:, :1], W_f=Wf, W_e=ff._paper_We(9), tau=tau, W_u=Wu)
     return P, P.nmeas, P.ncon

@@ -56,9 +56,9 @@ def test_sampling_zero_cancellation_keeps_dc_and_removes_zero(model):
 
 def test_coprime_factors_reproduce_the_plant(model):
     G = design_model(model, Ts)
-    from spatial_hinf.plant import _rigid_feedback
+    from spatial_hinf.plant import rigid_feedback
 
-    N, M = coprime_factors(G, _rigid_feedback(model, G))
+    N, M = coprime_factors(G, rigid_feedback(model, G))
     assert np.max(np.abs(np.linalg.eigvals(N.A))) < 1
     z = np.exp(1j * 2 * np.pi * 37.0 * Ts)
     assert np.allclose(N(z) @ np.linalg.inv(M(z)), G(z), rtol=1e-8)
@@ -196,7 +196,7 @@ def test_lmi_riccati_fast_agree(ws, model, truth_shapes, global_design, paper):
         assert d.certificate.ok and d.certificate.stable
         assert np.max(np.abs(np.linalg.eigvals(d.K.A))) < 1
         assert d.gamma == pytest.approx(ref, rel=1e-4), m
-    assert designs["lmi"].status == "optimal"
+    assert designs["lmi"].status == "converged"
     if paper:
         assert all(d.dc_error > 1e-2 for d in designs.values())
     else:
@@ -206,21 +206,21 @@ def test_lmi_riccati_fast_agree(ws, model, truth_shapes, global_design, paper):
 def test_three_feedbacks_same_gamma(ws, model, truth_shapes, global_design):
     """Issue 6, criterion 3: the coprime factorisation is exact -- gamma does not depend on F."""
     from spatial_hinf import design_global_feedforward
-    from spatial_hinf.plant import _rigid_feedback
+    from spatial_hinf.plant import rigid_feedback
 
     G = design_model(model, Ts)
     for bw in (10.0, 80.0):
         d = design_global_feedforward(model, truth_shapes, ws.wafer,
-                                      F=_rigid_feedback(model, G, bandwidth_hz=bw))
+                                      F=rigid_feedback(model, G, bandwidth_hz=bw))
         assert d.gamma == pytest.approx(global_design.gamma, rel=1e-6)
 
 
 def test_step_response_no_drift(model, global_design):
     """Issue 6, criterion 1: a 3 s step through apply() keeps the heave error < 1e-6."""
-    from spatial_hinf.feedforward import _dlsim
+    from spatial_hinf.lti import dlsim
 
     u = global_design.apply(np.ones(30000))
-    eta = _dlsim(design_model(model, Ts, cancel_sampling_zeros=False), u)
+    eta = dlsim(design_model(model, Ts, cancel_sampling_zeros=False), u)
     assert abs(eta[-1, 0] - 1.0) < 1e-6
     assert np.max(np.abs(eta[-5000:, 0] - 1.0)) < 1e-6
 
@@ -268,10 +268,10 @@ def test_local_design_exact_at_points_global_better_on_wafer(ws, model, truth_sh
     assert loc.certificate.ok
     Lt = spatial_factor(spatial_gram(truth_shapes, ws.wafer, quadrature="trapezoid"))
     Lbar = model.L_hat[:4]
-    from spatial_hinf.plant import _rigid_feedback
+    from spatial_hinf.plant import rigid_feedback
 
     G = design_model(model, Ts)
-    N, _ = coprime_factors(G, _rigid_feedback(model, G))
+    N, _ = coprime_factors(G, rigid_feedback(model, G))
     E0 = np.zeros((9, 1))
     E0[0] = 1.0
     from spatial_hinf import default_reference_weight
@@ -335,13 +335,14 @@ def test_tau_equal_relative_degree_is_robust(ws, model, truth_shapes, global_des
     """tau = r = 2: the fast path's optimum survives 1e-13 relative perturbations of
     the plant (what a different BLAS build does to it) and matches tau = 5."""
     from spatial_hinf import spatial_factor, spatial_gram
-    from spatial_hinf.feedforward import _FullInformation, _paper_We, _weights
-    from spatial_hinf.plant import GeneralizedPlant, _rigid_feedback, tracking_plant
+    from spatial_hinf.feedforward import _paper_We, _weights
+    from spatial_hinf.synthesis.full_information import FullInformation
+    from spatial_hinf.plant import GeneralizedPlant, rigid_feedback, tracking_plant
     from spatial_hinf.lti import make_ss
 
     Lt = spatial_factor(spatial_gram(truth_shapes, ws.wafer, quadrature="trapezoid"))
     G = design_model(model, Ts)
-    N, _ = coprime_factors(G, _rigid_feedback(model, G))
+    N, _ = coprime_factors(G, rigid_feedback(model, G))
     Wf, Wu, _ = _weights(None, False, Ts)
     P = tracking_plant(N, Lt, Lt[:, :1], W_f=Wf, W_e=_paper_We(9), tau=2, W_u=Wu)
     rng = np.random.default_rng(1)
@@ -350,7 +351,7 @@ def test_tau_equal_relative_degree_is_robust(ws, model, truth_shapes, global_des
         A, B, C = (np.asarray(m) * (1 + 1e-13 * rng.standard_normal(np.shape(m)))
                    for m in (S.A, S.B, S.C))
         Pp = GeneralizedPlant(make_ss(A, B, C, np.asarray(S.D), Ts), P.nmeas, P.ncon)
-        _, g, _, _ = _FullInformation(Pp).solve()
+        _, g, _, _ = FullInformation(Pp.sys, Pp.nmeas, Pp.ncon).solve()
         assert g == pytest.approx(global_design.gamma, rel=1e-9)
 
 
@@ -392,11 +393,10 @@ def test_global_design_all_8_actuators(global_design, global_design_8):
     """All 8 actuators (9 modes, over-actuated): certified, and no worse than the
     4-actuator design (a special case). The fast path used to reject every level ("X not
     psd": ``X ~ 1e-6`` on the boost state whose open-loop cost is 5e10, computed to
-    ``eps * 5e10``). Measured: 2.2826794818e-05 (the two-Riccati
-    :func:`riccati_discrete` 2.2826794818e-05; ``sigma_min(R[1:]) = 3.6e-4``, heave is
-    nearly reachable without exciting the other 8 modes), against 2.9244198724."""
-    from spatial_hinf.lti import partition
-    from spatial_hinf.synthesis.riccati import riccati_discrete
+    ``eps * 5e10``). Measured: 2.2826794818e-05 (the two-Riccati strategy of
+    ``hinfsyn`` 2.2826794818e-05; ``sigma_min(R[1:]) = 3.6e-4``, heave is nearly reachable
+    without exciting the other 8 modes), against 2.9244198724."""
+    from spatial_hinf import hinfsyn
 
     d8, d4 = global_design_8, global_design
     assert d8.plant.ncon == 8 and d4.plant.ncon == 4
@@ -407,7 +407,7 @@ def test_global_design_all_8_actuators(global_design, global_design_8):
     assert d8.dc_error < 1e-4
     # independent engine on the same plant: discrete FI + full-control Riccati, verified
     P = d8.plant
-    od = riccati_discrete(partition(P.sys, P.nmeas, P.ncon), gamma_tol=1e-6)
+    od = hinfsyn(P.sys, P.nmeas, P.ncon, method="riccati", gamma_tol=1e-6)
     assert od.gamma == pytest.approx(d8.gamma, rel=1e-4)
 
 

@@ -78,7 +78,9 @@ def test_sb10dd_lmi(sb10dd, domain) -> None:
     P, nm, nc = sb10dd
     r = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-6, domain=domain)
     _check_result(r, P, nm, nc)
-    assert r.status == "optimal"
+    # the LMI's bound carries the solver's accuracy (lmi_bound_rtol = 1e-5): it cannot
+    # prove 1e-6, and says so
+    assert r.status == "feasible"
     assert r.gamma == pytest.approx(GAMMA_SB10DD, rel=1e-5)
 
 
@@ -431,19 +433,20 @@ def test_numerical_infeasibility_is_a_solver_error(monkeypatch) -> None:
     level has failed numerically (measured, before a balancing fix: the Riccati iteration
     on seeded singular discrete plants 91 and 157, which the LMI solves) and says so with
     a SolverError."""
-    import spatial_hinf.synthesis._driver as drv
+    import spatial_hinf.synthesis.strategies as st
 
     P, nm, nc = random_plant(0)
 
     def refuse(*args, **kwargs):
-        raise InfeasibleError("Riccati gamma-iteration found no admissible gamma up to 1e36; "
-                              "check stabilisability of (A, B2)")
+        raise InfeasibleError("no admissible gamma up to 1e36")
 
-    monkeypatch.setattr(drv, "riccati_continuous", refuse)
-    monkeypatch.setattr(drv, "riccati_discrete", refuse)
+    monkeypatch.setattr(st, "STRATEGIES", tuple(
+        dataclasses.replace(s, solve=refuse) if s.method == "riccati" else s
+        for s in st.STRATEGIES))
     with pytest.raises(SolverError, match="PBH tests pass") as info:
         hinfsyn(P, nm, nc, method="riccati")
-    assert "check stabilisab" not in str(info.value)
+    assert info.value.attempts and all(a.status == "InfeasibleError"
+                                       for a in info.value.attempts)
     assert hinfsyn(P, nm, nc, method="lmi").certificate.ok  # the problem is feasible
 
 

@@ -8,7 +8,7 @@ The engine imports nothing from the rest of :mod:`spatial_hinf` except
 """
 
 from ..lti import lft
-from ._driver import hinfsyn
+from .driver import hinfsyn
 from .assumptions import AssumptionCheck, AssumptionReport, check_assumptions
 from .lmi import STATUS_MAP
 from .norms import hinf_norm

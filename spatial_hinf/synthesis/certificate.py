@@ -1,7 +1,7 @@
 """The one certificate routine: closed loop on the original plant, stability, own norm.
 
 Every controller that leaves the engine, and every level a search counts as achieved,
-passes through :func:`certify` (DESIGN section 8, "never trust a solver's word").
+passes through :func:`certify` (docs "How hinfsyn works", "never trust a solver's word").
 """
 
 from __future__ import annotations
@@ -14,7 +14,13 @@ from ..lti import Partition, eig_bound, lft, make_ss, partition, plant_copy_loop
 from .norms import hinf_norm
 from .result import Certificate
 
-__all__ = ["certify", "disturbance_feedforward"]
+__all__ = ["certify", "disturbance_feedforward", "COPY_RTOL"]
+
+#: Relative residual below which a controller is read as a plant copy and snapped to the
+#: exact one (which is then what is certified and returned): the copy structure survives
+#: the exact reductions only up to their rounding, ``eps`` times the condition of the
+#: ``u``/``y`` changes of variables.
+COPY_RTOL = 1e-8
 
 
 def disturbance_feedforward(pt: Partition) -> np.ndarray | None:
@@ -38,7 +44,7 @@ def disturbance_feedforward(pt: Partition) -> np.ndarray | None:
 
 
 def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
-            claimed: float, tol: float, max_pole_ratio: float
+            claimed: float, tol: float, max_pole_ratio: float, snap: bool = True
             ) -> tuple[control.StateSpace, control.StateSpace, Certificate]:
     """``(K, F_l(P, K), certificate)`` for a controller of the original plant ``P``.
 
@@ -50,7 +56,9 @@ def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
     of the ``n``-state reduction -- computed without the rounding noise the full loop's
     realisation carries. A near-copy is not such a loop (its error states are excited), so
     the snapped controller is returned only when it certifies; otherwise ``K`` is judged
-    on its full loop.
+    on its full loop. ``snap=False`` judges a copy built exactly by the caller on the
+    reduction with its own matrices: recomputing ``A_f + B2 C_K`` in badly scaled
+    coordinates rounds at the level of a nearly exact tracking loop's norm.
     """
     pt = partition(P, nmeas, ncon)
     di = disturbance_feedforward(pt)
@@ -58,7 +66,11 @@ def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
         bf = pt.B1 @ di
         af = pt.A - bf @ pt.C2
         ak, bk, ck, dk = ss_data(K)
-        if plant_copy_loop(pt, af, bf, ak, bk, ck, dk) is not None:
+        own = plant_copy_loop(pt, af, bf, ak, bk, ck, dk, rtol=COPY_RTOL)
+        if own is not None and not snap:
+            ev = np.concatenate([np.linalg.eigvals(own[0]), np.linalg.eigvals(af)])
+            return _judge(P, K, nmeas, ncon, claimed, tol, max_pole_ratio, ev, own)
+        if own is not None:
             sa, sb = af + pt.B2 @ ck, bf + pt.B2 @ dk
             red = plant_copy_loop(pt, af, bf, sa, sb, ck, dk, rtol=np.inf)
             ks = make_ss(sa, sb, ck, dk, P.dt)

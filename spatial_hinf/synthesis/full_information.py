@@ -3,7 +3,7 @@
 The preview feedforward plant of paper eq. (9) with the weight commuted measures the
 reference itself, so the controller can run an exact copy of the plant and the
 output-feedback optimum equals the full-information one: one discrete Riccati equation
-per level (DESIGN section 7, last paragraph), inside the package's verified gamma search.
+per level (docs "How hinfsyn works", trap 1), inside the package's verified gamma search.
 """
 
 from __future__ import annotations
@@ -108,8 +108,7 @@ def _leading_markov(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
 class FullInformation:
     """Disturbance-feedforward optimum via full information, one Riccati per gamma.
 
-    The plant has ``y = w`` and ``P22 = 0`` (DESIGN.md section 7, last
-    paragraph), so the controller can run an exact copy of the plant and the
+    The plant has ``y = w`` and ``P22 = 0`` (docs "How hinfsyn works", trap 1), so the controller can run an exact copy of the plant and the
     output-feedback optimum equals the full-information one (paper eq. 9 with
     the weight commuted). Each gamma is tested by the discrete FI Riccati
     equation (Stoorvogel 1992; Green & Limebeer 1995, ch. 11)
@@ -224,7 +223,7 @@ class FullInformation:
     #: leading Markov parameter has unit singular values), largest first.
     EPS = tuple(1e-2 * 10.0 ** (-0.5 * j) for j in range(9))
 
-    def solve(self, gamma_tol: float = 1e-7,
+    def solve(self, gamma_tol: float = 1e-9,
               max_steps: int = 80) -> tuple[control.StateSpace, float, float, int]:
         """The best verified controller: exact inversion, or the verified gamma search.
 
@@ -283,7 +282,7 @@ class FullInformation:
         on the Riccati test: a level counts only when the central controller it yields
         achieves it (recomputed norm of the exact plant-copy loop); near and below the
         optimum the symplectic pencil is nearly degenerate and the algebraic test alone
-        accepts levels below it (DESIGN section 7, trap 7)."""
+        accepts levels below it (docs "How hinfsyn works", trap 7)."""
 
         def evaluate(g: float) -> LevelOutcome:
             k = self._gains(g)
@@ -291,7 +290,7 @@ class FullInformation:
                 return LevelOutcome(None, np.inf, True, self.why[-1] if self.why else "")
             Q = self._controller(*k)
             nrm = self.achieved(Q)
-            return LevelOutcome(Q, nrm if nrm <= g * (1.0 + 1e-9) else np.inf, False)
+            return LevelOutcome(Q, nrm, False)
 
         g0 = 2.0 * p11_peak(self.S, self.nw, self.nz, 64) + 1e-300  # u = 0 achieves ||P11||
         res = verified_search(evaluate, g0, tol=gamma_tol, max_levels=max_steps)

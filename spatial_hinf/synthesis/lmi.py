@@ -3,7 +3,7 @@
 General plants are posed in continuous time: discrete plants are mapped there by the
 exact bilinear map (:func:`~spatial_hinf.synthesis._common.bilinear_d2c`), which preserves
 stability and the H-infinity norm and is far better conditioned than the discrete
-formulas for a 10 kHz model whose poles crowd near ``z = 1`` (DESIGN section 8).
+formulas for a 10 kHz model whose poles crowd near ``z = 1`` (docs "How hinfsyn works").
 
 General (output-feedback) plants, :func:`lmi_continuous`:
 
@@ -811,7 +811,7 @@ def lmi_continuous(
         Strictness margin of the elimination LMIs (measured: 0 instead of 1e-9 moved the
         SB10DD result from 111.35 to 111.53 and did not rescue the 1e6-weight plant).
     discrete : bool
-        Use the discrete-time bounded real lemma (DESIGN section 8 formulas) instead of
+        Use the discrete-time bounded real lemma (docs "How hinfsyn works" formulas) instead of
         the continuous one; ``pt`` is then a discrete plant.
     max_rebalance : int
         Maximal number of re-solves in self-balanced coordinates, per rule (step 1 above).

@@ -1,7 +1,7 @@
 """Independent H-infinity norm (Bruinsma & Steinbuch 1990 level-set iteration).
 
 The norm is computed with its own algorithm, never with the synthesis code, so
-that it can certify controllers (DESIGN section 8: "never trust a solver's word").
+that it can certify controllers (docs "How hinfsyn works": "never trust a solver's word").
 
 References
 ----------

@@ -69,6 +69,16 @@ class SynthesisOptions:
     max_pole_ratio : float
         Largest closed-loop to plant pole-modulus ratio a continuous certificate accepts:
         the loop's norm is evaluated with relative rounding ~ 1e-16 times that ratio.
+
+    Raises
+    ------
+    InputError
+        A field outside its range (the message names it).
+
+    References
+    ----------
+    The options mirror MATLAB's ``hinfsynOptions`` (``RelTol``, ``Regularize``, ``Display``)
+    and the bounded bisection of Glover & Doyle (1988).
     """
 
     method: str = "lmi"

@@ -16,7 +16,7 @@ MAX_POLE_RATIO = 1e10
 
 @dataclass(frozen=True)
 class Certificate:
-    """Independent verification of a controller (DESIGN section 8).
+    """Independent verification of a controller (docs "How hinfsyn works").
 
     Attributes
     ----------
@@ -104,6 +104,11 @@ class Attempt:
         Levels (level-test strategies) or solver iterations (LMI).
     seconds : float
         Wall time of the attempt.
+
+    References
+    ----------
+    One record per solve, as ``Display='on'`` of MATLAB's ``hinfsyn`` prints per gamma
+    level; a strategy's chain of reductions in the style of cvxpy's reduction chains.
     """
 
     strategy: str

@@ -377,7 +377,7 @@ def dare(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     lam = np.abs(alpha) / np.maximum(np.abs(beta), 1e-300)
     # Exactly n eigenvalues must lie inside the unit circle. Eigenvalues very close to
     # it are not rejected here: the caller verifies every controller it builds, which
-    # is the reliable test near the optimum (DESIGN.md section 7, trap 7).
+    # is the reliable test near the optimum (docs "How hinfsyn works", trap 7).
     if int(np.sum(lam < 1.0)) != n:
         raise np.linalg.LinAlgError("symplectic pencil has eigenvalues on the unit circle")
     U11, U21 = Z[:n, :n], Z[n:, :n]

@@ -3,7 +3,7 @@
 A level test (a Riccati solver at level ``g``) answers with a controller or with a
 rejection. The search never trusts an acceptance: a level counts as achieved only when
 the controller built there is *certified* on the original plant (closed loop stable,
-independent norm ``<= g (1 + cert_tol)``; DESIGN section 8). So:
+independent norm ``<= g (1 + cert_tol)``; docs "How hinfsyn works"). So:
 
 * every certified controller is a candidate and ``hi`` is the smallest certified norm
   (an upper bound on the optimum);
@@ -37,7 +37,8 @@ MAX_BRACKET = 12
 @dataclass(frozen=True)
 class LevelOutcome:
     """What one level gave: the controller (or ``None``), its certified norm (``inf``
-    unless certified), whether the algebraic test rejected the level, and why."""
+    unless its closed loop is certified; the level is achieved when ``norm <= g``),
+    whether the algebraic test rejected the level, and why."""
 
     controller: Any
     norm: float
@@ -63,8 +64,9 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
     Parameters
     ----------
     evaluate : callable
-        ``evaluate(g) -> LevelOutcome``; ``norm`` is the controller's norm when it is
-        certified at level ``g``, else ``inf``.
+        ``evaluate(g) -> LevelOutcome``; ``norm`` is the controller's certified norm
+        (``inf`` if it has none); any finite one is a candidate, and the level counts as
+        achieved when ``norm <= g``.
     g0 : float
         First level; multiplied by :data:`BRACKET_FACTOR` until one certifies.
     tol : float
@@ -83,8 +85,8 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
 
     def run(g: float) -> bool:
         """Evaluate ``g``; True when its controller is certified with a norm at most ``g``
-        (the level is achieved; a norm inside the certificate's slack above ``g`` makes the
-        controller a candidate, but does not demonstrate the level)."""
+        (the level is achieved; a larger certified norm makes the controller a
+        candidate, but does not demonstrate the level)."""
         nonlocal count
         count += 1
         out = evaluate(g)

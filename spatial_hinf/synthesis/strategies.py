@@ -67,12 +67,17 @@ class Candidate:
 
 
 # ----------------------------------------------------------------- riccati searches
-def _certified_norm(pt: Partition, k: Controller, g: float, opts: SynthesisOptions) -> float:
-    """Norm of ``F_l(pt, K)`` if certified at level ``g``, else ``inf``."""
+def _certified_norm(pt: Partition, k: Controller, opts: SynthesisOptions) -> float:
+    """Certified norm of ``F_l(pt, K)`` (closed loop stable and evaluable), else ``inf``.
+
+    Any stabilising controller's norm bounds the optimum, whatever level it was built at:
+    the central controllers of levels just below the optimum, where the algebraic test
+    can still pass, are often the closest to it.
+    """
     if not all(np.all(np.isfinite(m)) for m in k):
         return np.inf
     n_y, n_u = pt.C2.shape[0], pt.B2.shape[1]
-    _, _, cert = certify(pt.to_ss(), make_ss(*k, pt.dt), n_y, n_u, g,
+    _, _, cert = certify(pt.to_ss(), make_ss(*k, pt.dt), n_y, n_u, np.inf,
                          opts.certificate_tol, opts.max_pole_ratio)
     return cert.norm if cert.ok else np.inf
 
@@ -100,7 +105,11 @@ def riccati_search(pt: Partition, opts: SynthesisOptions, tol: float, eps: float
         work = chain.apply(work, Whiten(), Balance())
 
         def level(g: float):
-            k = discrete_controller(work, g)
+            # the level g is tested as z / g at level one: the same central controller,
+            # but the symplectic pencils' blocks stay of the size of ||P|| / g instead of
+            # mixing g^2 with the plant's scale (which rounds them to unit-circle pencils)
+            k = discrete_controller(work.replace(C1=work.C1 / g, D11=work.D11 / g,
+                                                 D12=work.D12 / g), 1.0)
             return (k, "discrete FI/FC Riccati test failed", True) if k is None else (k, "", False)
     else:
         nd = NormaliseD()
@@ -120,8 +129,9 @@ def riccati_search(pt: Partition, opts: SynthesisOptions, tol: float, eps: float
             kb = chain.invert(k)
         except (np.linalg.LinAlgError, SolverError) as exc:
             return LevelOutcome(None, np.inf, False, str(exc))
-        nrm = _certified_norm(pt, kb, g, opts)
-        return LevelOutcome(kb, nrm, False, "" if np.isfinite(nrm) else "not certified")
+        nrm = _certified_norm(pt, kb, opts)
+        why = "" if nrm <= g else ("not certified" if nrm == np.inf else "norm above level")
+        return LevelOutcome(kb, nrm, False, why)
 
     if pt.discrete:
         floor = 0.0
@@ -217,6 +227,12 @@ def _lmi_answer(chain: Chain, out: Any, opts: SynthesisOptions) -> tuple:
     return k, out.gamma * f, low, out.status, out.iterations, chain.names
 
 
+#: Relative height above the pre-design's certified level at which the full-information
+#: Riccati solution defines the DF LMI's coordinates: ``X`` grows without bound as the
+#: level approaches the optimum, so the coordinates come from a level safely above it.
+X_LEVEL = 1e-2
+
+
 def _x_coordinates(work: Partition, g: float) -> Congruence | None:
     """``x = T x~`` with ``T' X T = I`` for the full-information Riccati solution ``X`` at
     level ``g`` (``None`` if it does not exist), so that the one-Lyapunov-matrix LMI's
@@ -244,7 +260,7 @@ def _lmi_df(pt: Partition, opts: SynthesisOptions, tol: float):
     pre = _predesign(pt, opts)
     g0 = 1.0 if pre is None else pre.norm
     work = chain.apply(pt, ScaleZ(g0))
-    t = _x_coordinates(work, 1.0 + 1e-3)
+    t = _x_coordinates(work, 1.0 + X_LEVEL)
     if t is not None:
         work = chain.apply(work, t)
     if pt.discrete:

@@ -1,0 +1,238 @@
+"""The synthesis engine's parts on their own: reductions, search, options, layering.
+
+Each reduction is exact (or says it is not): for a controller ``K~`` of the reduced plant,
+``F_l(P, invert(K~))`` has the same norm as ``F_l(apply(P), K~)`` times the level factor.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+import spatial_hinf
+from spatial_hinf.errors import InputError, SolverError
+from spatial_hinf.lti import lft, make_ss, partition
+from spatial_hinf.synthesis import SynthesisOptions, hinf_norm, hinfsyn
+from spatial_hinf.synthesis.reductions import (
+    Balance,
+    Bilinear,
+    Chain,
+    FrequencyScale,
+    NormaliseD,
+    Regularise,
+    RemoveD22,
+    ScaleZ,
+    Tustin,
+    Whiten,
+    gramian_coordinates,
+    tustin_scale,
+)
+from spatial_hinf.synthesis.search import LevelOutcome, verified_search
+
+PKG = Path(spatial_hinf.__file__).resolve().parent
+
+
+def _plant(seed: int, discrete: bool, d22: bool = True):
+    """A random regular plant with a D22 term and a (stable) random controller for it."""
+    rng = np.random.default_rng(seed)
+    n, m1, m2, p1, p2 = 4, 2, 1, 2, 1
+    a = rng.standard_normal((n, n))
+    a = a / (1.2 * np.max(np.abs(np.linalg.eigvals(a)))) if discrete else a - 4 * np.eye(n)
+    b = rng.standard_normal((n, m1 + m2))
+    c = rng.standard_normal((p1 + p2, n))
+    d = 0.3 * rng.standard_normal((p1 + p2, m1 + m2))
+    if not d22:
+        d[p1:, m1:] = 0.0
+    P = control.StateSpace(a, b, c, d, 0.01 if discrete else 0)
+    ak = -0.5 * np.eye(2) if not discrete else 0.3 * np.eye(2)
+    k = (ak, 0.1 * rng.standard_normal((2, p2)), 0.1 * rng.standard_normal((m2, 2)),
+         0.05 * rng.standard_normal((m2, p2)))
+    return P, p2, m2, k
+
+
+def _norm(pt, k) -> float:
+    P = pt.to_ss()
+    return hinf_norm(lft(P, make_ss(*k, P.dt), pt.C2.shape[0], pt.B2.shape[1]))
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+@pytest.mark.parametrize("make", [RemoveD22, Balance, Whiten, lambda: ScaleZ(3.7),
+                                  "normalise", "frequency", "domain"],
+                         ids=["D22", "balance", "whiten", "scale-z", "normalise",
+                              "frequency", "domain"])
+def test_reduction_is_exact(make, discrete) -> None:
+    """``||F_l(P, invert(K~))|| = level_factor ||F_l(apply(P), K~)||`` to 1e-9."""
+    P, nm, nc, k = _plant(3, discrete)
+    pt = partition(P, nm, nc)
+    chain = Chain()
+    if make == "normalise":
+        red = chain.apply(pt, RemoveD22(), NormaliseD())
+        assert np.allclose(red.D12, np.vstack([np.zeros((1, 1)), np.eye(1)]), atol=1e-12)
+    elif make == "frequency":
+        if discrete:
+            pytest.skip("frequency scaling is a continuous-time reduction")
+        red = chain.apply(pt, FrequencyScale())
+    elif make == "domain":
+        r = Bilinear(2.0 / P.dt) if discrete else Tustin(tustin_scale(pt.A))
+        red = chain.apply(pt, r)
+        assert red.discrete != pt.discrete
+    else:
+        red = chain.apply(pt, make())
+    kb = chain.invert(k)
+    assert chain.exact
+    assert _norm(pt, kb) == pytest.approx(chain.level_factor * _norm(red, k), rel=1e-9)
+
+
+def test_regularisation_says_it_is_an_approximation_and_bounds_from_above() -> None:
+    """Extra outputs ``eps u`` and inputs ``eps w_y`` can only raise the loop's norm."""
+    P, nm, nc, k = _plant(5, False, d22=False)
+    pt = partition(P, nm, nc)
+    chain = Chain()
+    red = chain.apply(pt, Regularise(1e-2, True, True))
+    assert not chain.exact and red.D12.shape[0] == pt.D12.shape[0] + 1
+    assert _norm(red, k) >= _norm(pt, chain.invert(k)) * (1 - 1e-12)
+
+
+def test_gramian_coordinates_are_exact_and_balance_the_loop() -> None:
+    P, nm, nc, k = _plant(7, False, d22=False)
+    pt = partition(P, nm, nc)
+    t = gramian_coordinates(pt, k)
+    assert t is not None
+    chain = Chain()
+    red = chain.apply(pt, t)
+    assert _norm(pt, chain.invert(k)) == pytest.approx(_norm(red, k), rel=1e-9)
+
+
+def test_results_do_not_depend_on_the_realisation() -> None:
+    """A diagonal state scaling of the plant (an exact change of coordinates) leaves the
+    certified gamma unchanged within gamma_tol, both methods."""
+    P, nm, nc, _ = _plant(11, False)
+    d = np.diag(10.0 ** np.array([-3.0, -1.0, 1.0, 3.0]))
+    di = np.linalg.inv(d)
+    Ps = control.StateSpace(di @ P.A @ d, di @ P.B, P.C @ d, P.D, 0)
+    for method in ("riccati", "lmi"):
+        g1 = hinfsyn(P, nm, nc, method=method).gamma
+        g2 = hinfsyn(Ps, nm, nc, method=method).gamma
+        assert g2 == pytest.approx(g1, rel=2e-4)
+
+
+def test_search_brackets_and_never_trusts_an_acceptance() -> None:
+    """A level counts only with a certified norm at most the level; rejections are lower
+    bounds; the optimum of a monotone model problem is found to tol."""
+    opt = 2.5
+
+    def evaluate(g: float) -> LevelOutcome:
+        if g < opt:
+            return LevelOutcome(None, np.inf, True, "below")
+        return LevelOutcome(("K", g), opt + 0.1 * (g - opt), False)
+
+    res = verified_search(evaluate, 100.0, tol=1e-6, max_levels=80)
+    assert res.lower <= opt <= res.norm <= opt * (1 + 1e-6)
+    # a test that passes below the optimum with a controller that does not achieve it
+    # (a numerically false acceptance) moves nothing
+    def lying(g: float) -> LevelOutcome:
+        if g < opt:
+            return LevelOutcome(("K", g), np.inf, False, "not certified")
+        return LevelOutcome(("K", g), g, False)
+
+    res = verified_search(lying, 100.0, tol=1e-6, max_levels=80)
+    assert res.lower is None and opt <= res.norm <= opt * (1 + 1e-6)
+
+
+def test_tighter_search_extends_the_looser_one() -> None:
+    """The level sequence does not depend on tol: a tighter search never ends worse."""
+    seen: dict[float, list[float]] = {}
+
+    def make(tol):
+        seen[tol] = []
+
+        def evaluate(g):
+            seen[tol].append(g)
+            ok = g >= 1.2345
+            return LevelOutcome(("K",), g if ok else np.inf, not ok)
+
+        return verified_search(evaluate, 7.0, tol=tol, max_levels=60)
+
+    a, b = make(1e-3), make(1e-7)
+    assert seen[1e-7][: len(seen[1e-3])] == seen[1e-3]
+    assert b.norm <= a.norm
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"gamma_tol": 0.0}, "gamma_tol"), ({"gamma_tol": float("nan")}, "gamma_tol"),
+    ({"max_levels": 0}, "max_levels"), ({"max_attempts": 1.5}, "max_attempts"),
+    ({"time_budget": -1.0}, "time_budget"), ({"method": "hinf"}, "method"),
+    ({"domain": "z"}, "domain"), ({"structure": "df"}, "structure"),
+    ({"psd_rtol": 2.0}, "psd_rtol"), ({"cert_tol": 0.0}, "cert_tol"),
+    ({"lmi_bound_rtol": -1e-3}, "lmi_bound_rtol"), ({"max_pole_ratio": 0.5}, "max_pole_ratio"),
+])
+def test_options_refuse_bad_values(kw, match) -> None:
+    with pytest.raises(InputError, match=match):
+        SynthesisOptions(**kw)
+
+
+def test_options_and_keywords() -> None:
+    """Keywords override the options object; a wrong ``options`` type is refused."""
+    P, nm, nc, _ = _plant(2, False)
+    r = hinfsyn(P, nm, nc, method="riccati",
+                options=SynthesisOptions(method="lmi", gamma_tol=1e-3))
+    assert r.method == "riccati"
+    with pytest.raises(InputError, match="options"):
+        hinfsyn(P, nm, nc, options={"gamma_tol": 1e-3})
+
+
+def test_failure_carries_the_attempts() -> None:
+    """A budget of zero seconds starts no strategy: a SolverError with its attempts."""
+    P, nm, nc, _ = _plant(2, False)
+    with pytest.raises(SolverError, match="no strategy") as info:
+        hinfsyn(P, nm, nc, options=SynthesisOptions(time_budget=1e-12, max_attempts=1,
+                                                    method="riccati", max_levels=1))
+    assert isinstance(info.value.attempts, tuple)
+
+
+def test_report_lists_every_attempt() -> None:
+    P, nm, nc, _ = _plant(4, True)
+    r = hinfsyn(P, nm, nc, method="riccati")
+    text = r.report()
+    assert r.attempts and all(a.strategy in text for a in r.attempts)
+    assert r.strategy in {a.strategy for a in r.attempts}
+
+
+# ------------------------------------------------------------------------ layering
+def _imports(path: Path) -> list[tuple[str, list[str], int]]:
+    """``(module, names, level)`` of every ``from ... import ...`` in ``path``."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            out.append((node.module or "", [a.name for a in node.names], node.level))
+        elif isinstance(node, ast.Import):
+            out.extend((a.name, [], 0) for a in node.names)
+    return out
+
+
+def test_no_module_imports_private_names() -> None:
+    """Across the package no module imports another module's ``_private`` names."""
+    bad = []
+    for path in PKG.rglob("*.py"):
+        for mod, names, _ in _imports(path):
+            bad += [f"{path.name}: {mod}.{n}" for n in names
+                    if n.startswith("_") and n != "__version__"]
+            if any(part.startswith("_") and part not in ("__future__",) and part != "_validate"
+                   and not part.startswith("_plot") for part in mod.split(".")):
+                bad.append(f"{path.name}: module {mod}")
+    assert not bad, bad
+
+
+def test_synthesis_is_below_the_design_code() -> None:
+    """``synthesis/`` imports nothing from plant, feedforward or simulation."""
+    bad = []
+    for path in (PKG / "synthesis").glob("*.py"):
+        for mod, _, level in _imports(path):
+            top = mod.split(".")[0] if level >= 2 or mod.startswith("spatial_hinf") else ""
+            if any(x in mod for x in ("plant", "feedforward", "simulation", "wafer_stage")):
+                bad.append(f"{path.name}: {mod} ({top})")
+    assert not bad, bad
