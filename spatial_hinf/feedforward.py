@@ -35,12 +35,12 @@ from .lti import bilinear_c2d, dc_gain, dlsim, make_ss, p11_peak, spectral_bound
 from .modal import ModalModel
 from .plant import (
     GeneralizedPlant,
-    discrete_weight,
-    rigid_feedback,
     coprime_factors,
     design_model,
+    discrete_weight,
     lowpass2,
     reference_weight,
+    rigid_feedback,
     tf_ss,
     tracking_plant,
 )

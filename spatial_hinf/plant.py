@@ -389,7 +389,7 @@ def tracking_plant(N: control.StateSpace, C_perf: np.ndarray, E_ref: np.ndarray,
     """Preview tracking plant ``z = W_e (E_ref z^-tau W w - C_perf N u)``.
 
     With ``commute`` (``W_f`` SISO, applied to every reference channel) the weight
-    is moved off the measurement (docs "How hinfsyn works", trap 1):
+    is moved off the measurement (docs "How hinfsyn works", trap 8):
     ``z = W_e (E_ref z^-tau W_f w - C_perf N (W_f I) u)``, ``y = w``, which has the
     same closed loop ``W_e (E_ref z^-tau - C_perf N Q) W_f`` for every ``Q``
     and makes the problem a disturbance-feedforward one (``D21 = I``). Otherwise

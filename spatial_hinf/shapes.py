@@ -70,7 +70,7 @@ import scipy.spatial
 from scipy.optimize import brentq, minimize_scalar
 
 from ._validate import as_array, as_points, check_positive, fail, readonly
-from .spatial import Rectangle, check_domain, Domain
+from .spatial import Domain, Rectangle, check_domain
 
 __all__ = ["ModeShapes", "ShapeFit", "complete_shapes", "beam_function", "beam_roots"]
 

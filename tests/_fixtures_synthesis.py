@@ -233,7 +233,7 @@ def wafer_tracking_plant(weight: str = "1e6", tau: int = 5):
         Preview samples.
     """
     import spatial_hinf.feedforward as ff
-    from spatial_hinf.plant import rigid_feedback, coprime_factors, design_model, tracking_plant
+    from spatial_hinf.plant import coprime_factors, design_model, rigid_feedback, tracking_plant
     from spatial_hinf.spatial import spatial_factor, spatial_gram
     from spatial_hinf.wafer_stage import WaferStage
 

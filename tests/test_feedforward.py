@@ -336,9 +336,9 @@ def test_tau_equal_relative_degree_is_robust(ws, model, truth_shapes, global_des
     the plant (what a different BLAS build does to it) and matches tau = 5."""
     from spatial_hinf import spatial_factor, spatial_gram
     from spatial_hinf.feedforward import _paper_We, _weights
-    from spatial_hinf.synthesis.full_information import FullInformation
-    from spatial_hinf.plant import GeneralizedPlant, rigid_feedback, tracking_plant
     from spatial_hinf.lti import make_ss
+    from spatial_hinf.plant import GeneralizedPlant, rigid_feedback, tracking_plant
+    from spatial_hinf.synthesis.full_information import FullInformation
 
     Lt = spatial_factor(spatial_gram(truth_shapes, ws.wafer, quadrature="trapezoid"))
     G = design_model(model, Ts)

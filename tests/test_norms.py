@@ -10,8 +10,8 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from spatial_hinf.errors import InputError
-from spatial_hinf.synthesis import hinf_norm
 from spatial_hinf.lti import bilinear_d2c, ss_data
+from spatial_hinf.synthesis import hinf_norm
 from spatial_hinf.synthesis.norms import sigma_max
 
 

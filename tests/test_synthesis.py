@@ -16,7 +16,7 @@ import control
 import numpy as np
 import pytest
 
-from spatial_hinf.errors import CertificateError, InfeasibleError, InputError, SolverError
+from spatial_hinf.errors import InfeasibleError, InputError, SolverError
 from spatial_hinf.synthesis import (
     STATUS_MAP,
     AssumptionReport,
@@ -92,7 +92,6 @@ def test_sb10dd_lmi_certified(sb10dd) -> None:
 
 
 # ------------------------------------------------------------------------ random plants
-_ALLOWED = (SolverError, CertificateError)
 
 
 def _both_agree(P, nm, nc) -> tuple[HinfResult, HinfResult]:
@@ -105,53 +104,44 @@ def _both_agree(P, nm, nc) -> tuple[HinfResult, HinfResult]:
     return rr, rl
 
 
-def _run_random(seeds) -> dict:
-    stats = {"both": 0, "agree": 0, "worst": 0.0, "fail": {"lmi": [], "riccati": []},
-             "disagree": [], "regular": [0, 0]}
-    for seed in seeds:
+#: Plants of seeds 0-39 on which the two methods are documented not to agree within 1e-4,
+#: with the reason (the population counts live in benchmarks/population.py).
+KNOWN_DISAGREEMENTS: dict[int, str] = {}
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_random_plant_both_methods(seed: int) -> None:
+    """Seeded random plants (continuous/discrete, regular/singular, with and without D22):
+    both methods return certified controllers that agree within 1e-4."""
+    if seed in KNOWN_DISAGREEMENTS:
+        pytest.xfail(KNOWN_DISAGREEMENTS[seed])
+    P, nm, nc = random_plant(seed)
+    _both_agree(P, nm, nc)
+
+
+def test_tighter_tolerance_is_never_worse() -> None:
+    """Criterion 4 of issue 14: on a regular and a singular plant, gamma_tol 1e-6 gives a
+    certified norm no larger than gamma_tol 1e-3 (the level sequence extends)."""
+    for seed in (1, 12):
         P, nm, nc = random_plant(seed)
-        regular = (seed // 2) % 3 != 0  # the fixture's rule for singular=None
-        got = {}
+        loose = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-3)
+        tight = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-6)
+        assert tight.gamma <= loose.gamma * (1 + 1e-12)
+
+
+def test_status_is_honest() -> None:
+    """"converged" only with a lower bound within gamma_tol; otherwise "feasible"."""
+    for seed in (0, 1, 12, 13):
+        P, nm, nc = random_plant(seed)
         for method in ("riccati", "lmi"):
-            try:
-                r = hinfsyn(P, nm, nc, method=method, gamma_tol=1e-5)
-            except _ALLOWED + (InfeasibleError,) as exc:  # documented failures only
-                stats["fail"][method].append((seed, type(exc).__name__))
-                continue
-            _check_result(r, P, nm, nc)
-            got[method] = r.gamma
-        if len(got) == 2:
-            stats["both"] += 1
-            rel = abs(got["lmi"] - got["riccati"]) / max(min(got.values()), 1e-8)
-            stats["worst"] = max(stats["worst"], rel)
-            ok = rel <= 1e-4 or abs(got["lmi"] - got["riccati"]) <= 1e-8
-            stats["regular"][0] += regular
-            stats["regular"][1] += regular and ok
-            if ok:
-                stats["agree"] += 1
+            r = hinfsyn(P, nm, nc, method=method, gamma_tol=1e-4)
+            if r.status == "converged":
+                assert r.gamma_lower is not None
+                assert r.gamma <= r.gamma_lower * (1 + 1e-4)
             else:
-                stats["disagree"].append((seed, got["riccati"], got["lmi"]))
-    return stats
-
-
-@pytest.fixture(scope="module")
-def random40() -> dict:
-    """Seeds 0-39, both methods (run once for the two tests below)."""
-    return _run_random(range(40))
-
-
-def test_random_plants_certified_default(random40) -> None:
-    """40 plants: every returned controller certified, failures only documented errors."""
-    print(random40)
-    assert random40["both"] >= 38
-
-
-def test_random_plants_agreement_default(random40) -> None:
-    """Seeds 0-39: both methods return and agree within 1e-4 on every plant (seed 30, a
-    D12 = 0 continuous plant, was the last to disagree: LMI 1.8e-4 high until the
-    homotopy retried a 2x step where the 4x one failed)."""
-    stats = random40
-    assert not stats["disagree"] and not stats["fail"]["lmi"] and not stats["fail"]["riccati"]
+                assert r.status == "feasible"
+            assert r.gamma_lower is None or r.gamma_lower <= r.gamma
+            assert r.attempts and r.strategy in {a.strategy for a in r.attempts}
 
 
 @pytest.mark.parametrize("seed", [24, 48, 84])
@@ -234,50 +224,6 @@ def test_singular_continuous_riccati_eps_scan() -> None:
     the decade scan without back-off gave 1.019058, 3.3e-3 above)."""
     P, nm, nc = random_plant(90)
     _both_agree(P, nm, nc)
-
-
-@pytest.mark.slow
-def test_random_plants_200() -> None:
-    """Issue 5, criterion 2 on seeds 0-199: every returned controller certified, failures
-    only documented exceptions, and wherever both methods return they agree within 1e-4
-    (or 1e-8 absolute for gamma ~ 0). Measured: both return on 199 and all 199 agree (all
-    132 regular, all 34 singular discrete, all 33 singular continuous that both solve);
-    the one failure is an LMI SolverError on seed 132 (continuous, D12 = D21 = 0)."""
-    stats = _run_random(range(200))
-    print(stats)
-    assert stats["regular"][0] == 132 and stats["regular"][1] == 132
-    assert stats["agree"] == stats["both"] >= 197, stats["disagree"]
-
-
-@pytest.mark.slow
-def test_random_plants_200_399() -> None:
-    """The same on seeds 200-399, first run after the seeds 0-199 fixes (190 of 198
-    agreed then; three later fixes came from it: seeds 392, 377, and 204/270 for the
-    extra Tustin scales; seeds 400-599, run before and after that last one only, went
-    from 194 to 195 of 196). Measured: both return on 198 and 196 agree, all 133
-    regular among them. The 2 others are singular plants whose infimum needs unbounded
-    controller gain, the LMI 2.1e-4 and 4.4e-4 above Riccati (seed 252 continuous
-    D12 = 0, 241 discrete D12 = D21 = 0): its reconstruction stalls where the bounded
-    X, Y of the change-of-variables LMI stop growing. Failures: LMI SolverErrors on 202
-    (elimination) and 324 (reconstruction)."""
-    stats = _run_random(range(200, 400))
-    print(stats)
-    assert stats["regular"][1] == stats["regular"][0] >= 132
-    assert stats["agree"] >= 194, stats["disagree"]
-    assert all(abs(r - m) < 1e-3 * min(r, m) for _, r, m in stats["disagree"])
-
-
-@pytest.mark.slow
-def test_random_plants_400_599() -> None:
-    """Seeds 400-599, first run with the code of seeds 0-399 (194 of 196 agreed; 540 and
-    462 were then fixed: the extra Tustin scales, chosen on 204/270, and the stiff-loop
-    certificate, which found 462's Riccati "certificate" false). Measured: both return on
-    196 and all agree. Failures: LMI SolverErrors on 532, 572, 575 (regular; elimination
-    or reconstruction) and 534 (continuous, D12 = 0)."""
-    stats = _run_random(range(400, 600))
-    print(stats)
-    assert stats["regular"][1] == stats["regular"][0] >= 128
-    assert stats["agree"] == stats["both"] >= 194, stats["disagree"]
 
 
 # ------------------------------------------------------------------------ flexible plant

@@ -19,9 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import spatial_hinf.feedforward as ff
-from spatial_hinf.synthesis.full_information import FullInformation
 from spatial_hinf.synthesis import hinfsyn
+from spatial_hinf.synthesis.full_information import FullInformation
 from spatial_hinf.synthesis.norms import hinf_norm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

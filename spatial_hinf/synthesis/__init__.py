@@ -8,8 +8,8 @@ The engine imports nothing from the rest of :mod:`spatial_hinf` except
 """
 
 from ..lti import lft
-from .driver import hinfsyn
 from .assumptions import AssumptionCheck, AssumptionReport, check_assumptions
+from .driver import hinfsyn
 from .lmi import STATUS_MAP
 from .norms import hinf_norm
 from .options import SynthesisOptions

@@ -3,7 +3,7 @@
 The preview feedforward plant of paper eq. (9) with the weight commuted measures the
 reference itself, so the controller can run an exact copy of the plant and the
 output-feedback optimum equals the full-information one: one discrete Riccati equation
-per level (docs "How hinfsyn works", trap 1), inside the package's verified gamma search.
+per level (docs "How hinfsyn works", trap 8), inside the verified gamma search.
 """
 
 from __future__ import annotations
@@ -108,9 +108,9 @@ def _leading_markov(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
 class FullInformation:
     """Disturbance-feedforward optimum via full information, one Riccati per gamma.
 
-    The plant has ``y = w`` and ``P22 = 0`` (docs "How hinfsyn works", trap 1), so the controller can run an exact copy of the plant and the
-    output-feedback optimum equals the full-information one (paper eq. 9 with
-    the weight commuted). Each gamma is tested by the discrete FI Riccati
+    The plant has ``y = w`` and ``P22 = 0``, so the controller can run an exact copy of
+    the plant and the output-feedback optimum equals the full-information one (paper
+    eq. 9 with the weight commuted). Each gamma is tested by the discrete FI Riccati
     equation (Stoorvogel 1992; Green & Limebeer 1995, ch. 11)
     ``X = A'XA + C'C - (A'XB + C'D) H^{-1} (B'XA + D'C)``,
     ``H = D'D - diag(gamma^2 I, 0) + B'XB``: feasible iff a stabilising

@@ -291,8 +291,10 @@ class FrequencyScale(Reduction):
 
 
 class Congruence(Reduction):
-    """State coordinates ``x = T x~`` (exact; the controller maps ``y`` to ``u``, so the
-    plant's state coordinates do not enter it)."""
+    """State coordinates ``x = T x~`` (exact; the controller maps ``y`` to ``u``, so its
+    transfer function does not depend on them). A controller with as many states as the
+    plant gets the same change of coordinates, so that a controller that copies the plant
+    in ``x~`` copies it in ``x`` too (the certificate's exact reduction needs that)."""
 
     name = "gramian-coordinates"
 
@@ -301,6 +303,12 @@ class Congruence(Reduction):
 
     def apply(self, pt: Partition) -> Partition:
         return similarity(pt, self.t, self.ti)
+
+    def invert(self, k: Controller) -> Controller:
+        ak, bk, ck, dk = k
+        if ak.shape != self.t.shape:
+            return k
+        return self.t @ ak @ self.ti, self.t @ bk, ck @ self.ti, dk
 
 
 class Regularise(Reduction):
