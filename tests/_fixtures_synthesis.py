@@ -1,6 +1,7 @@
 """Plants shared by the synthesis tests and ``benchmarks/solvers.py``.
 
-* :func:`sb10dd_example`: the SLICOT SB10DD example (discrete, n = 6).
+* :func:`sb10dd_example`: the SLICOT SB10DD example (discrete, n = 6), vendored in
+  ``tests/data``.
 * :func:`random_plant`: seeded random generalized plants (continuous or discrete, regular
   or singular), stabilisable/detectable by construction.
 * :func:`flexible_preview_plant`: a stand-in for the lead's wafer-stage preview plant
@@ -22,9 +23,17 @@ import scipy.linalg as sla
 TS = 1e-4
 
 
+DATA_DIR = Path(__file__).resolve().parent / "data"
+
+
 def reference_dir() -> Path | None:
-    """``../shared/reference`` next to the repository, or ``$SPATIAL_HINF_REFERENCE``."""
-    cand = [Path(__file__).resolve().parents[1].parent / "shared" / "reference"]
+    """Directory holding ``SB10DD.dat``, or ``None``.
+
+    ``$SPATIAL_HINF_REFERENCE`` first (an override, e.g. for other SLICOT data), then the
+    copy vendored in ``tests/data`` (so a fresh clone runs the SB10DD tests), then
+    ``../shared/reference`` next to the repository.
+    """
+    cand = [DATA_DIR, Path(__file__).resolve().parents[1].parent / "shared" / "reference"]
     env = os.environ.get("SPATIAL_HINF_REFERENCE")
     if env:
         cand.insert(0, Path(env))
@@ -35,10 +44,14 @@ def reference_dir() -> Path | None:
 
 
 def sb10dd_example() -> tuple[control.StateSpace, int, int]:
-    """SLICOT SB10DD example plant ``(P, nmeas, ncon)``; gamma_opt = 111.29319 (DESIGN 10)."""
+    """SLICOT SB10DD example plant ``(P, nmeas, ncon)``; gamma_opt = 111.29319.
+
+    Read from :func:`reference_dir` (``tests/data/SB10DD.dat``, see ``tests/data/README.md``
+    for its source and licence).
+    """
     ref = reference_dir()
     if ref is None:
-        raise FileNotFoundError("SB10DD.dat not found (../shared/reference or "
+        raise FileNotFoundError(f"SB10DD.dat not found ({DATA_DIR}, ../shared/reference or "
                                 "$SPATIAL_HINF_REFERENCE)")
     tok = (ref / "SB10DD.dat").read_text().split()
     i = tok.index("DATA") + 1

@@ -31,11 +31,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _fixtures_synthesis import (  # noqa: E402
     flexible_preview_plant,
     random_plant,
-    reference_dir,
     sb10dd_example,
 )
 
-GAMMA_SB10DD = 111.29319  # DESIGN.md section 10
+GAMMA_SB10DD = 111.29319  # DESIGN.md section 10; tests/data/README.md
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -57,8 +56,7 @@ def _check_result(r: HinfResult, P: control.StateSpace, nmeas: int, ncon: int) -
 # ------------------------------------------------------------------------ SB10DD example
 @pytest.fixture(scope="module")
 def sb10dd():
-    if reference_dir() is None:
-        pytest.skip("SB10DD.dat not found in ../shared/reference or $SPATIAL_HINF_REFERENCE")
+    """The example plant, vendored in tests/data (never skipped: a fresh clone has it)."""
     return sb10dd_example()
 
 
