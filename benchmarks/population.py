@@ -208,6 +208,7 @@ class Engine:
         for v in THREAD_VARS:
             env[v] = "1"
         env["PYTHONHASHSEED"] = "0"
+        env["PYTHONDONTWRITEBYTECODE"] = "1"  # measure a checkout without writing into it
         if self.src is not None:
             env["PYTHONPATH"] = str(self.src)
         self.proc = subprocess.Popen(
@@ -428,12 +429,12 @@ def load_reference() -> dict[str, Any]:
 def print_report(records: list[dict[str, Any]], summary: dict[str, Any],
                  engines: list[str], methods: list[str]) -> None:
     """The side-by-side tables: population counts and times, then the problem classes."""
-    w = max(16, *(len(e) for e in engines))
+    w = max(16, *(len(e) for e in engines)) + 2
     for part in ("seeds", "classes"):
         if not any(summary[e][part][m]["run"] for e in engines for m in methods):
             continue
         print(f"\n== {'random plants' if part == 'seeds' else 'problem classes'} ==")
-        print(f"{'':28s}" + "".join(f"{e:>{w}s}" for e in engines))
+        print(f"{'':30s}" + "".join(f"{e:>{w}s}" for e in engines))
         for m in methods:
             rows = [("returned", lambda s: f"{s['returned']}/{s['run']}"),
                     ("certified", lambda s: str(s["certified"])),
@@ -444,14 +445,14 @@ def print_report(records: list[dict[str, Any]], summary: dict[str, Any],
                     ("median time [s]", lambda s: fmt(s["median_s"], 0, 3).strip())]
             for name, get in rows:
                 cells = [get(summary[e][part][m]) for e in engines]
-                print(f"{m + ' ' + name:28s}" + "".join(f"{c:>{w}s}" for c in cells))
+                print(f"{m + ' ' + name:30s}" + "".join(f"{c:>{w}s}" for c in cells))
         cells = []
         for e in engines:
             a = summary[e][f"agreement_{part}"]
             cells.append(f"{a['agree']}/{a['both']}")
-        print(f"{'LMI~Riccati (1e-4 rel)':28s}" + "".join(f"{c:>{w}s}" for c in cells))
+        print(f"{'LMI~Riccati (1e-4 rel)':30s}" + "".join(f"{c:>{w}s}" for c in cells))
         cells = [f"{summary[e][f'agreement_{part}']['worst']:.2g}" for e in engines]
-        print(f"{'worst LMI/Riccati gap':28s}" + "".join(f"{c:>{w}s}" for c in cells))
+        print(f"{'worst LMI/Riccati gap':30s}" + "".join(f"{c:>{w}s}" for c in cells))
         if len(engines) > 1 and "lmi" in methods:
             base = summary[engines[0]][part]["lmi"]["total_s"]
             for e in engines[1:]:
@@ -530,7 +531,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.from_json:
         data = json.loads(args.from_json.read_text())
         engines = [e["label"] for e in data["meta"]["engines"]]
-        print_report(data["records"], data["summary"], engines, data["meta"]["methods"])
+        methods = data["meta"]["methods"]
+        # a run still going (or interrupted) has saved its records but not yet its summary
+        summary = data.get("summary") or summarise(data["records"], engines, methods)
+        print_report(data["records"], summary, engines, methods)
         return 0
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     if not set(methods) <= set(METHODS):
