@@ -107,8 +107,10 @@ def item_key(item: dict[str, Any]) -> str:
 
 
 # ------------------------------------------------------------------------------ worker
-def _design(P: Any, nmeas: int, ncon: int, method: str, gamma_tol: float) -> dict[str, Any]:
-    """One ``hinfsyn`` call, its result or its exception as a JSON-able record."""
+def _design(P: Any, nmeas: int, ncon: int, method: str,
+            gamma_tol: float | None) -> dict[str, Any]:
+    """One ``hinfsyn`` call, its result or its exception as a JSON-able record
+    (``gamma_tol=None``: the engine's default)."""
     import numpy as np
 
     import spatial_hinf
@@ -118,7 +120,8 @@ def _design(P: Any, nmeas: int, ncon: int, method: str, gamma_tol: float) -> dic
                            "exc_type": None, "exc_msg": None, "attempts": None}
     t0 = time.perf_counter()
     try:
-        r = spatial_hinf.hinfsyn(P, nmeas, ncon, method=method, gamma_tol=gamma_tol)
+        kw = {} if gamma_tol is None else {"gamma_tol": gamma_tol}
+        r = spatial_hinf.hinfsyn(P, nmeas, ncon, method=method, **kw)
     except Exception as exc:  # noqa: BLE001 - every failure is a measurement
         rec["seconds"] = time.perf_counter() - t0
         rec["exc_type"] = type(exc).__name__
@@ -280,7 +283,7 @@ def git_commit(src: Path) -> str:
 
 
 def tasks(items: list[dict[str, Any]], engines: list[Engine], methods: Iterable[str],
-          gamma_tol: float) -> Iterator[tuple[Engine, dict[str, Any]]]:
+          gamma_tol: float | None) -> Iterator[tuple[Engine, dict[str, Any]]]:
     """Every (engine, task), the engines alternating plant by plant.
 
     The engine that goes first is rotated with the plant, so that neither is always the
@@ -294,7 +297,7 @@ def tasks(items: list[dict[str, Any]], engines: list[Engine], methods: Iterable[
 
 
 def run_all(engines_by_src: dict[str, list[Engine]], items: list[dict[str, Any]],
-            methods: list[str], gamma_tol: float, jobs: int, timeout: float,
+            methods: list[str], gamma_tol: float | None, jobs: int, timeout: float,
             save: Any) -> list[dict[str, Any]]:
     """Run the tasks on ``jobs`` threads, each driving one idle worker of the task's engine.
 
@@ -498,6 +501,11 @@ def _print_classes(records: list[dict[str, Any]], engines: list[str],
                   + fmt(g_ref) + "".join(fmt(x, 12, 2) for x in gaps) + f"  {status}")
 
 
+def _gamma_tol(text: str) -> float | None:
+    """``--gamma-tol`` value: a float, or ``None`` for ``"default"``."""
+    return None if text == "default" else float(text)
+
+
 def parse_seeds(text: str) -> range:
     """``"a:b"`` -> ``range(a, b)``; ``""`` -> no seeds."""
     if not text:
@@ -518,7 +526,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="also the problem classes, SB10DD and the wafer plants")
     ap.add_argument("--methods", default="lmi,riccati", help="comma-separated")
     ap.add_argument("--jobs", type=int, default=1, help=f"parallel designs (<= {MAX_PROCESSES})")
-    ap.add_argument("--gamma-tol", type=float, default=1e-5)
+    ap.add_argument("--gamma-tol", type=_gamma_tol, default=1e-5,
+                    help="hinfsyn's gamma_tol (default 1e-5, as the slow tests), or 'default' "
+                    "for the engine's own default")
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per design")
     ap.add_argument("--out", type=Path, default=None, help="JSON file of every record")
     ap.add_argument("--from-json", type=Path, default=None, help="print a saved run")
@@ -589,7 +599,8 @@ def main(argv: list[str] | None = None) -> int:
     save(records, final=True)
     print("engines: " + "; ".join(f"{e['label']} = {e['spatial_hinf']}"
                                    for e in meta["engines"]))
-    print(f"{len(items)} plants x {len(methods)} methods, gamma_tol {args.gamma_tol:g}, "
+    tol = "engine default" if args.gamma_tol is None else f"{args.gamma_tol:g}"
+    print(f"{len(items)} plants x {len(methods)} methods, gamma_tol {tol}, "
           f"{meta['elapsed_s']:.0f} s wall")
     print_report(records, summary, labels, methods)
     if args.out:
