@@ -107,12 +107,23 @@ def item_key(item: dict[str, Any]) -> str:
 
 
 # ------------------------------------------------------------------------------ worker
+def closed_loop_norm(P: Any, K: Any, nmeas: int, ncon: int) -> tuple[float, bool, Any]:
+    """``(||F_l(P, K)||_inf, stable, poles)`` by the measured engine's public ``lft`` and
+    ``hinf_norm``, the stability from the loop's eigenvalues (numpy), not the engine's."""
+    import numpy as np
+
+    import spatial_hinf
+
+    cl = spatial_hinf.synthesis.lft(P, K, nmeas, ncon)
+    ev = np.linalg.eigvals(np.asarray(cl.A, dtype=float)) if cl.nstates else np.zeros(0)
+    stable = bool(np.all(np.abs(ev) < 1.0) if cl.dt else np.all(ev.real < 0.0))
+    return float(spatial_hinf.hinf_norm(cl)), stable, ev
+
+
 def _design(P: Any, nmeas: int, ncon: int, method: str,
             gamma_tol: float | None) -> dict[str, Any]:
     """One ``hinfsyn`` call, its result or its exception as a JSON-able record
     (``gamma_tol=None``: the engine's default)."""
-    import numpy as np
-
     import spatial_hinf
 
     rec: dict[str, Any] = {"gamma": None, "gamma_lower": None, "status": None,
@@ -137,10 +148,7 @@ def _design(P: Any, nmeas: int, ncon: int, method: str,
         rec["attempts"] = len(r.attempts)
     # the engine's certificate, re-checked through the public norm and the loop's poles
     try:
-        cl = spatial_hinf.synthesis.lft(P, r.K, nmeas, ncon)
-        ev = np.linalg.eigvals(np.asarray(cl.A, dtype=float)) if cl.nstates else np.zeros(0)
-        rec["stable"] = bool(np.all(np.abs(ev) < 1) if cl.dt else np.all(ev.real < 0))
-        rec["verified_norm"] = float(spatial_hinf.hinf_norm(cl))
+        rec["verified_norm"], rec["stable"], _ = closed_loop_norm(P, r.K, nmeas, ncon)
     except Exception as exc:  # noqa: BLE001 - a missing or moved helper must not stop a run
         rec["verify_error"] = f"{type(exc).__name__}: {str(exc)[:200]}"
     return rec

@@ -6,17 +6,17 @@ classes of ``tests/_problem_classes.py`` (issue 14).
 For every case, :func:`control.hinfsyn` (SLICOT SB10AD through slycot) designs a controller
 on the case's continuous plant; the JSON keeps the gamma SB10AD claims and the norm its
 controller achieves, ``||F_l(P, K)||_inf`` recomputed by :func:`spatial_hinf.hinf_norm`
-(with :func:`spatial_hinf.synthesis.lft`), with the closed loop's stability from its
-eigenvalues. SB10AD is continuous-only, so a discrete (bilinear) case gets its continuous
-plant's values: the bilinear map takes the imaginary axis onto the unit circle and the left
-half-plane into the disc, for plant and controller alike, so the optimal gamma and every
-controller's norm are the same. The controller's own bilinear image closed around the
-discrete plant is stored too (``gamma_achieved_discrete``): it equals ``gamma_achieved`` in
-exact arithmetic, and where it does not, the controller is too stiff to carry over (SB10AD's
-near-optimal controllers of the k = 2 family have a pole near -1e9 rad/s, which the map
-sends to within 1e-5 of z = -1, beside loop poles within 1e-10 of z = 1). So is
-``pole_span``, the closed loop's largest over its smallest pole modulus: the accuracy of any
-norm of so stiff a loop degrades with it.
+(with :func:`spatial_hinf.synthesis.lft`; ``population.closed_loop_norm``), with the closed
+loop's stability from its eigenvalues. SB10AD is continuous-only, so a discrete (bilinear)
+case gets its continuous plant's values: the bilinear map takes the imaginary axis onto the
+unit circle and the left half-plane into the disc, for plant and controller alike, so the
+optimal gamma and every controller's norm are the same. The controller's own bilinear image
+closed around the discrete plant is stored too (``gamma_achieved_discrete``): it equals
+``gamma_achieved`` in exact arithmetic, and where it does not, the controller is too stiff
+to carry over (SB10AD's near-optimal controllers of the k = 2 family have a pole near -1e9
+rad/s, which the map sends to within 1e-5 of z = -1, beside loop poles within 1e-10 of z =
+1). So is ``pole_span``, the closed loop's largest over its smallest pole modulus: the
+accuracy of any norm of so stiff a loop degrades with it.
 """
 
 from __future__ import annotations
@@ -39,9 +39,9 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from _problem_classes import CASES, Case  # noqa: E402
+from population import closed_loop_norm  # noqa: E402
 
 import spatial_hinf  # noqa: E402
-from spatial_hinf.synthesis import lft  # noqa: E402
 
 OUT = Path(__file__).resolve().parents[1] / "tests" / "data" / "reference_gammas.json"
 
@@ -50,11 +50,9 @@ def achieved(P: control.StateSpace, K: control.StateSpace, nmeas: int,
              ncon: int) -> tuple[float, bool, float]:
     """``(||F_l(P, K)||_inf, closed loop stable, pole span)``; the norm is ``inf`` if the
     loop is unstable, the span is ``max |pole| / min |pole|`` (continuous loops)."""
-    cl = lft(P, K, nmeas, ncon)
-    ev = np.linalg.eigvals(np.asarray(cl.A, dtype=float))
-    stable = bool(np.all(np.abs(ev) < 1.0) if cl.dt else np.all(ev.real < 0.0))
-    span = float(np.max(np.abs(ev)) / np.min(np.abs(ev))) if not cl.dt else float("nan")
-    return float(spatial_hinf.hinf_norm(cl)), stable, span
+    norm, stable, ev = closed_loop_norm(P, K, nmeas, ncon)
+    span = float(np.max(np.abs(ev)) / np.min(np.abs(ev))) if not P.dt else float("nan")
+    return norm, stable, span
 
 
 def reference(case: Case) -> dict[str, Any]:
