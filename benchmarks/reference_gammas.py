@@ -15,7 +15,7 @@ closed around the discrete plant is stored too (``gamma_achieved_discrete``): it
 ``gamma_achieved`` in exact arithmetic, and where it does not, the controller is too stiff
 to carry over (SB10AD's near-optimal controllers of the k = 2 family have a pole near -1e9
 rad/s, which the map sends to within 1e-5 of z = -1, beside loop poles within 1e-10 of z =
-1). So is ``pole_span``, the closed loop's largest over its smallest pole modulus: the
+1). ``pole_span``, the closed loop's largest over its smallest pole modulus, is stored too: the
 accuracy of any norm of so stiff a loop degrades with it.
 """
 
