@@ -483,28 +483,30 @@ def _print_classes(records: list[dict[str, Any]], engines: list[str],
     others = [r for r in records if r["kind"] != "seed"]
     if not others:
         return
+    from _fixtures_synthesis import SB10DD_GAMMA_OPT
     from _problem_classes import CASES
 
     ref = load_reference()
-    ref_of = {c.name: ref.get(c.reference_case().name) for c in CASES}
-    print("\n== problem classes: gamma per method, python-control (SB10AD) achieved, "
-          "relative gaps to it ==")
+    g_refs = {c.name: ref[c.reference_case().name]["gamma_achieved"] for c in CASES
+              if c.reference_case().name in ref}
+    g_refs["SB10DD"] = SB10DD_GAMMA_OPT
+    print("\n== problem classes: gamma per method, reference g_ref (python-control's "
+          "(SB10AD) achieved norm; SB10DD: its gamma_opt), relative gaps to it ==")
     head = (f"{'plant':42s} {'engine':>16s} " + "".join(f"{'g_' + m:>12s}" for m in methods)
-            + f"{'g_pyctrl':>12s}" + "".join(f"{'gap_' + m:>12s}" for m in methods)
+            + f"{'g_ref':>12s}" + "".join(f"{'gap_' + m:>12s}" for m in methods)
             + "  status")
     print(head)
     print("-" * len(head))
     items = {r["id"]: {"kind": r["kind"], "id": r["id"]} for r in others}
     for ident, item in items.items():
-        entry = ref_of.get(ident)
-        g_ref = entry["gamma_achieved"] if entry else None
+        g_ref = g_refs.get(ident)
         for e in engines:
             got = {r["method"]: r for r in others if r["id"] == ident and r["engine"] == e}
             gam = [got[m].get("gamma") if m in got else None for m in methods]
             gaps = [None if g is None or g_ref is None else (g - g_ref) / g_ref for g in gam]
             status = " / ".join((got[m].get("status") or got[m].get("exc_type") or "?")
                                 if m in got else "-" for m in methods)
-            label = "SB10DD (gamma_opt 111.29319)" if ident == "SB10DD" else item_key(item)
+            label = item_key(item)
             print(f"{label[:42]:42s} {e[:16]:>16s} " + "".join(fmt(g) for g in gam)
                   + fmt(g_ref) + "".join(fmt(x, 12, 2) for x in gaps) + f"  {status}")
 

@@ -24,6 +24,9 @@ TS = 1e-4
 
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
+#: Optimal level of the SB10DD example plant (DESIGN section 10: bisection with stability
+#: checks and, independently, bilinear map + SB10AD; see tests/data/README.md)
+SB10DD_GAMMA_OPT = 111.29319
 
 
 def reference_dir() -> Path | None:
@@ -44,7 +47,7 @@ def reference_dir() -> Path | None:
 
 
 def sb10dd_example() -> tuple[control.StateSpace, int, int]:
-    """SLICOT SB10DD example plant ``(P, nmeas, ncon)``; gamma_opt = 111.29319.
+    """SLICOT SB10DD example plant ``(P, nmeas, ncon)``; gamma_opt :data:`SB10DD_GAMMA_OPT`.
 
     Read from :func:`reference_dir` (``tests/data/SB10DD.dat``, see ``tests/data/README.md``
     for its source and licence).

@@ -29,12 +29,13 @@ from spatial_hinf.synthesis import (
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _fixtures_synthesis import (  # noqa: E402
+    SB10DD_GAMMA_OPT,
     flexible_preview_plant,
     random_plant,
     sb10dd_example,
 )
 
-GAMMA_SB10DD = 111.29319  # DESIGN.md section 10; tests/data/README.md
+GAMMA_SB10DD = SB10DD_GAMMA_OPT  # DESIGN.md section 10; tests/data/README.md
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
