@@ -312,7 +312,7 @@ def run_all(engines_by_src: dict[str, list[Engine]], items: list[dict[str, Any]]
     ``save(records)`` is called every few records so that an interrupted run keeps its data.
     """
     first = [pool[0] for pool in engines_by_src.values()]
-    todo: queue.Queue[tuple[int, str, dict[str, Any]] | None] = queue.Queue()
+    todo: queue.Queue[tuple[int, str, dict[str, Any]]] = queue.Queue()
     for n, (eng, task) in enumerate(tasks(items, first, methods, gamma_tol)):
         todo.put((n, eng.label, task))
     idle: dict[str, queue.Queue[Engine]] = {}
