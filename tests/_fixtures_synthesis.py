@@ -2,6 +2,8 @@
 
 * :func:`sb10dd_example`: the SLICOT SB10DD example (discrete, n = 6), vendored in
   ``tests/data``.
+* Issue 14's problem classes (mixed sensitivity with integral action) are in
+  ``tests/_problem_classes.py``.
 * :func:`random_plant`: seeded random generalized plants (continuous or discrete, regular
   or singular), stabilisable/detectable by construction.
 * :func:`flexible_preview_plant`: a stand-in for the lead's wafer-stage preview plant
