@@ -273,7 +273,8 @@ def engine_label(src: Path | None) -> str:
     """``"<dir name>@<short commit>"`` of a checkout (``"installed"`` for ``None``)."""
     if src is None:
         return "installed"
-    return f"{src.name}@{git_commit(src)[:7]}"
+    commit = git_commit(src)
+    return f"{src.name}@{commit[:7]}" + ("+dirty" if commit.endswith("+dirty") else "")
 
 
 def git_commit(src: Path) -> str:
@@ -363,6 +364,11 @@ def fmt(x: float | None, width: int = 12, prec: int = 7) -> str:
     return f"{'-':>{width}s}" if x is None else f"{x:>{width}.{prec}g}"
 
 
+def _counts(counts: dict[str, int]) -> str:
+    """``{"a": 2, "b": 1}`` -> ``"a 2, b 1"`` (``"0"`` when empty)."""
+    return ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "0"
+
+
 def agreement(recs: list[dict[str, Any]]) -> dict[str, Any]:
     """LMI vs Riccati on the plants where both returned a design.
 
@@ -405,6 +411,7 @@ def method_stats(recs: list[dict[str, Any]]) -> dict[str, Any]:
         "verified": sum(bool(r.get("stable")) and r.get("verified_norm") is not None
                         and abs(r["verified_norm"] - r["gamma"]) <= 1e-6 * max(r["gamma"], 1)
                         for r in returned),
+        "status": dict(Counter(r["status"] for r in returned)),
         "failed": dict(Counter(r["exc_type"] for r in recs if r.get("exc_type"))),
         "total_s": sum(secs),
         "median_s": statistics.median(secs) if secs else None,
@@ -445,25 +452,25 @@ def print_report(records: list[dict[str, Any]], summary: dict[str, Any],
         if not any(summary[e][part][m]["run"] for e in engines for m in methods):
             continue
         print(f"\n== {'random plants' if part == 'seeds' else 'problem classes'} ==")
-        print(f"{'':30s}" + "".join(f"{e:>{w}s}" for e in engines))
+        print(f"{'':30s}" + "".join(f" {e:>{w}s}" for e in engines))
         for m in methods:
             rows = [("returned", lambda s: f"{s['returned']}/{s['run']}"),
                     ("certified", lambda s: str(s["certified"])),
                     ("verified (public norm)", lambda s: str(s["verified"])),
-                    ("failed", lambda s: ", ".join(f"{k} {v}" for k, v in
-                                                   sorted(s["failed"].items())) or "0"),
+                    ("status", lambda s: _counts(s.get("status", {}))),
+                    ("failed", lambda s: _counts(s["failed"])),
                     ("total time [s]", lambda s: f"{s['total_s']:.1f}"),
                     ("median time [s]", lambda s: fmt(s["median_s"], 0, 3).strip())]
             for name, get in rows:
                 cells = [get(summary[e][part][m]) for e in engines]
-                print(f"{m + ' ' + name:30s}" + "".join(f"{c:>{w}s}" for c in cells))
+                print(f"{m + ' ' + name:30s}" + "".join(f" {c:>{w}s}" for c in cells))
         cells = []
         for e in engines:
             a = summary[e][f"agreement_{part}"]
             cells.append(f"{a['agree']}/{a['both']}")
-        print(f"{'LMI~Riccati (1e-4 rel)':30s}" + "".join(f"{c:>{w}s}" for c in cells))
+        print(f"{'LMI~Riccati (1e-4 rel)':30s}" + "".join(f" {c:>{w}s}" for c in cells))
         cells = [f"{summary[e][f'agreement_{part}']['worst']:.2g}" for e in engines]
-        print(f"{'worst LMI/Riccati gap':30s}" + "".join(f"{c:>{w}s}" for c in cells))
+        print(f"{'worst LMI/Riccati gap':30s}" + "".join(f" {c:>{w}s}" for c in cells))
         if len(engines) > 1 and "lmi" in methods:
             base = summary[engines[0]][part]["lmi"]["total_s"]
             for e in engines[1:]:
@@ -552,8 +559,9 @@ def main(argv: list[str] | None = None) -> int:
         data = json.loads(args.from_json.read_text())
         engines = [e["label"] for e in data["meta"]["engines"]]
         methods = data["meta"]["methods"]
-        # a run still going (or interrupted) has saved its records but not yet its summary
-        summary = data.get("summary") or summarise(data["records"], engines, methods)
+        # from the records, not the saved summary: a run still going (or interrupted) has
+        # none yet, and one saved by an older version of this script lacks newer counts
+        summary = summarise(data["records"], engines, methods)
         print_report(data["records"], summary, engines, methods)
         return 0
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
