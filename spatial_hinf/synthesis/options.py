@@ -31,9 +31,12 @@ class SynthesisOptions:
         the best certified norm is within ``gamma_tol`` of a justified lower bound. Also
         the back-off of the LMI controller reconstruction.
     cert_tol : float
-        Relative slack of the certificate, ``norm <= claimed (1 + cert_tol)``; at least
-        1e-6 (the accuracy of the independent norm is 1e-9, that of a claimed level from an
-        SDP solver about 1e-7). ``None``: ``max(gamma_tol, 1e-6)``.
+        Relative slack of the certificate's check of a strategy's claim,
+        ``norm <= claimed (1 + cert_tol)``. The returned gamma is always the recomputed norm
+        on the original plant, never the claim; the check catches solvers whose claim is
+        wrong. Its default, 1e-4, is the accuracy to which the norm of a stiff loop (poles
+        from 1e-10 to 1e4 of the sampling rate, as integral action at 10 kHz gives) can be
+        evaluated on two exactly equivalent realisations in double precision.
     regularisation : float
         First relative ``eps`` of the regularised Riccati strategy for singular problems
         (``z`` augmented by ``eps u``, ``y`` by ``eps w``): the regularised optimum exceeds
@@ -84,7 +87,7 @@ class SynthesisOptions:
     method: str = "lmi"
     solver: str = "CLARABEL"
     gamma_tol: float = 1e-4
-    cert_tol: float | None = None
+    cert_tol: float = 1e-4
     regularisation: float = 1e-2
     regularisation_steps: int = 9
     domain: str = "auto"
@@ -103,8 +106,7 @@ class SynthesisOptions:
         for name, lo, hi in (("gamma_tol", 0.0, 1.0), ("regularisation", 0.0, 1.0),
                              ("psd_rtol", 0.0, 1.0), ("lmi_bound_rtol", 0.0, 1.0)):
             _check_real(name, getattr(self, name), lo, hi)
-        if self.cert_tol is not None:
-            _check_real("cert_tol", self.cert_tol, 0.0, 1.0)
+        _check_real("cert_tol", self.cert_tol, 0.0, 1.0)
         _check_real("time_budget", self.time_budget, 0.0, np.inf)
         _check_real("max_pole_ratio", self.max_pole_ratio, 1.0, np.inf)
         for name in ("regularisation_steps", "max_levels", "max_attempts"):
@@ -118,8 +120,8 @@ class SynthesisOptions:
 
     @property
     def certificate_tol(self) -> float:
-        """The certificate's relative slack (:attr:`cert_tol` or its default)."""
-        return float(self.cert_tol) if self.cert_tol is not None else max(self.gamma_tol, 1e-6)
+        """The certificate's relative slack (:attr:`cert_tol`)."""
+        return float(self.cert_tol)
 
     @classmethod
     def build(cls, options: SynthesisOptions | None, **kw: Any) -> SynthesisOptions:
