@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -30,6 +29,7 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
+from ._files import atomic_write, digest, output_path, read_npz
 from ._validate import as_array, as_points, check_positive, fail
 from .errors import CertificateError, SolverError
 from .modal import ModalModel
@@ -615,6 +615,8 @@ class FeedforwardDesign:
         """
         r = as_array("r", r, ndim=(1, 2))
         r2 = r[:, None] if r.ndim == 1 else r
+        if r2.shape[0] == 0:
+            raise fail("r", "at least one sample of the reference", "0 samples")
         if r2.shape[1] != self.input_map.shape[1]:
             raise fail("r", f"{self.input_map.shape[1]} reference channel(s)", r2.shape[1])
         k = np.arange(r2.shape[0]) + self.tau + (0.5 if self.half_sample else 0.0)
@@ -639,34 +641,18 @@ class FeedforwardDesign:
             w = _dlsim(self.prefilter, w)
         return _dlsim(self.M, _dlsim(self.Q, w))
 
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write controller, plant, settings and certificate to one ``.npz`` file.
-
-        The file holds plain arrays (``Q_A``, ..., ``M_D``, ``K_A``, ..., ``P_A``, ...)
-        and a JSON header, so a real-time implementation can read it without
-        this library. Written atomically.
-
-        Parameters
-        ----------
-        path : path-like
-
-        Returns
-        -------
-        pathlib.Path
-        """
-        path = Path(path)
-        if path.suffix != ".npz":
-            path = path.with_suffix(path.suffix + ".npz")
+    def _arrays_and_header(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Every stored field: the arrays and the JSON header (before digests)."""
         arrays: dict[str, np.ndarray] = {}
         systems = [("Q", self.Q), ("M", self.M), ("K", self.K), ("P", self.plant.sys)]
         if self.prefilter is not None:
             systems.append(("prefilter", self.prefilter))
         for name, sys in systems:
             for part, m in zip("ABCD", ss_data(sys), strict=True):
-                arrays[f"{name}_{part}"] = m
-        arrays["input_map"] = self.input_map
+                arrays[f"{name}_{part}"] = np.ascontiguousarray(m, dtype=float)
+        arrays["input_map"] = np.ascontiguousarray(self.input_map, dtype=float)
         header = {
-            "format": "spatial_hinf.FeedforwardDesign/1", "kind": self.kind, "tau": self.tau,
+            "format": DESIGN_FORMAT, "kind": self.kind, "tau": self.tau,
             "Ts": self.Ts, "half_sample": self.half_sample, "method": self.method,
             "status": self.status, "gamma": self.gamma, "dc_error": self.dc_error,
             "wall_time": self.wall_time, "nmeas": self.plant.nmeas, "ncon": self.plant.ncon,
@@ -675,30 +661,169 @@ class FeedforwardDesign:
                              "lmi_residual")},
             "settings": self.settings,
         }
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, header=np.array(json.dumps(header)), **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        # the header as it reads back (tuples become lists), so its digests are reproducible
+        return arrays, json.loads(json.dumps(header))
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write controller, plant, settings and certificate to one ``.npz`` file.
+
+        The file holds plain arrays (``Q_A``, ..., ``M_D``, ``K_A``, ..., ``P_A``, ...)
+        and a JSON header, so a real-time implementation can read it without
+        this library. The header carries a SHA-256 digest of every stored field
+        (each array's dtype, shape and bytes; each header entry's JSON), which
+        :func:`load_design` checks: it detects damage and edits of the file, not a
+        deliberate forgery that recomputes the digests (the controller is then still
+        re-certified). Written atomically.
+
+        Parameters
+        ----------
+        path : path-like
+            Target file; ``.npz`` is appended if missing.
+
+        Returns
+        -------
+        pathlib.Path
+
+        Raises
+        ------
+        InputError
+            On an empty name or a missing / unwritable directory.
+        """
+        path = output_path("path", path, ".npz")
+        arrays, header = self._arrays_and_header()
+        header["digests"] = {"arrays": {k: digest(v) for k, v in arrays.items()},
+                             "header": {k: digest(v) for k, v in header.items()}}
+        return atomic_write(path, lambda fh: np.savez(fh, header=np.array(json.dumps(header)),
+                                                      **arrays))
+
+    def blocks(self) -> list[tuple[str, dict[str, np.ndarray]]]:
+        """The discrete blocks :meth:`apply` runs, in order, as ``(name, {A, B, C, D})``.
+
+        ``input_map`` (a static gain, empty ``A``), then ``prefilter`` (if any), ``Q``
+        and ``M``; each block's output is the next block's input, and the input of
+        the first is the reference shifted by :meth:`reference_ahead`.
+
+        Returns
+        -------
+        list of (str, dict)
+        """
+        nw, nr = self.input_map.shape
+        out = [("input_map", {"A": np.zeros((0, 0)), "B": np.zeros((0, nr)),
+                              "C": np.zeros((nw, 0)), "D": self.input_map.copy()})]
+        for name, sys in (("prefilter", self.prefilter), ("Q", self.Q), ("M", self.M)):
+            if sys is not None:
+                out.append((name, dict(zip("ABCD", (np.array(m, dtype=float)
+                                                    for m in ss_data(sys)), strict=True))))
+        return out
+
+    def export(self, path: str | os.PathLike, *, r: Any = None) -> Path:
+        """Write the controller for a real-time implementation: ``.mat`` or ``.json``.
+
+        The file holds ``Ts``, ``tau``, ``half_sample``, ``order`` (the block names in
+        the order they run), one ``{A, B, C, D}`` per block of :meth:`blocks` (discrete
+        state space, ``x(k+1) = A x(k) + B u(k)``, ``y(k) = C x(k) + D u(k)``, every
+        state zero at ``k = 0``), and a test vector ``test_r`` (reference, samples x
+        channels), ``test_u`` (:meth:`apply` of it, samples x actuators) to check an
+        implementation sample by sample. The reference each sample is fed to the
+        first block is ``r(k + tau)`` (``half_sample``: the mean of ``r(k + tau)`` and
+        ``r(k + tau + 1)``), the last sample held beyond the end
+        (:meth:`reference_ahead`).
+
+        Parameters
+        ----------
+        path : path-like
+            Target; its suffix (``.mat`` or ``.json``) picks the format.
+        r : array_like, optional
+            Test reference (default: a unit step at sample 10 plus seeded white noise
+            of standard deviation 0.1, 2000 samples, on every reference channel).
+
+        Returns
+        -------
+        pathlib.Path
+
+        Raises
+        ------
+        InputError
+            On another suffix, an unwritable target or a bad ``r``.
+        """
+        p = output_path("path", path)
+        if p.suffix not in (".mat", ".json"):
+            raise fail("path", "a file name ending in .mat or .json", repr(p.name))
+        nr = self.input_map.shape[1]
+        if r is None:
+            rng = np.random.default_rng(0)
+            r = (np.arange(2000) >= 10)[:, None] + 0.1 * rng.standard_normal((2000, nr))
+        r = as_array("r", r, ndim=(1, 2))
+        r = r[:, None] if r.ndim == 1 else r
+        u = self.apply(r)
+        blocks = self.blocks()
+        doc: dict[str, Any] = {"format": "spatial_hinf.FeedforwardExport/1", "kind": self.kind,
+                               "Ts": self.Ts, "tau": self.tau, "half_sample": self.half_sample,
+                               "gamma": self.gamma, "order": [n for n, _ in blocks]}
+        doc.update({n: b for n, b in blocks})
+        doc["test_r"], doc["test_u"] = r, u
+        if p.suffix == ".mat":
+            import scipy.io
+
+            mat = {k: (np.array(v, dtype=object) if isinstance(v, list) else v)
+                   for k, v in doc.items()}
+            return atomic_write(p, lambda fh: scipy.io.savemat(fh, mat, oned_as="column"))
+
+        def plain(v: Any) -> Any:
+            if isinstance(v, dict):
+                return {k: plain(x) for k, x in v.items()}
+            if isinstance(v, np.ndarray):
+                # an explicit shape keeps empty matrices (0 states) unambiguous
+                return {"shape": list(v.shape), "data": v.tolist()}
+            return v
+
+        text = json.dumps({k: plain(v) for k, v in doc.items()})
+        return atomic_write(p, lambda fh: fh.write(text), mode="w")
+
+
+#: Format tag of design files; version 2 stores a SHA-256 digest of every field.
+DESIGN_FORMAT = "spatial_hinf.FeedforwardDesign/2"
+
+_DESIGN_FILE = "a design file written by FeedforwardDesign.save"
+
+
+def _verify_digests(path: Any, arrays: dict[str, np.ndarray], header: dict[str, Any]) -> None:
+    """Refuse a design file whose fields do not match their stored digests (naming them)."""
+    if header.get("format") == "spatial_hinf.FeedforwardDesign/1":
+        warnings.warn(f"{path}: a version-1 design file has no field digests; only the "
+                      "controller's certificate is re-verified. Save it again to add them.",
+                      RuntimeWarning, stacklevel=3)
+        return
+    dig = header.pop("digests", None)
+    if (header.get("format") != DESIGN_FORMAT or not isinstance(dig, dict)
+            or not isinstance(dig.get("arrays"), dict) or not isinstance(dig.get("header"), dict)):
+        raise fail("path", f"{_DESIGN_FILE} (format {DESIGN_FORMAT} with field digests)",
+                   f"{path} with format {header.get('format')!r}")
+    for kind, stored, fields in (("array", dig["arrays"], arrays),
+                                 ("header field", dig["header"], header)):
+        for name in sorted(set(stored) | set(fields)):
+            if name not in fields:
+                raise fail("path", _DESIGN_FILE, f"{path} with {kind} {name!r} missing")
+            if name not in stored:
+                raise fail("path", _DESIGN_FILE, f"{path} with an unexpected {kind} {name!r}")
+            if digest(fields[name]) != stored[name]:
+                raise fail("path", f"{_DESIGN_FILE}, unchanged since it was written",
+                           f"{path} whose {kind} {name!r} does not match its digest")
 
 
 def load_design(path: str | os.PathLike, *, rtol: float = 1e-6) -> FeedforwardDesign:
     """Load a design written by :meth:`FeedforwardDesign.save` and re-verify it (paper eq. 7).
 
-    The closed loop ``F_l(P, Q)`` is rebuilt from the stored matrices, its
-    stability checked and its H-infinity norm recomputed by
+    Every stored field is checked against its SHA-256 digest (any change is refused
+    with the field named); then the closed loop ``F_l(P, Q)`` is rebuilt from the
+    stored matrices, its stability checked and its H-infinity norm recomputed by
     :func:`spatial_hinf.hinf_norm`; it must equal the stored gamma.
 
     Parameters
     ----------
     path : path-like
     rtol : float
-        Relative tolerance of the re-verification.
+        Relative tolerance of the re-verification, in (0, 1).
 
     Returns
     -------
@@ -707,31 +832,47 @@ def load_design(path: str | os.PathLike, *, rtol: float = 1e-6) -> FeedforwardDe
     Raises
     ------
     InputError
-        If the file is not a design file.
+        If the file is missing, not a design file, damaged, or changed since it was
+        written (the message names the file and the field), or ``rtol`` is not in (0, 1).
     CertificateError
         If the stored controller fails re-verification.
     """
-    with np.load(Path(path), allow_pickle=False) as data:
-        if "header" not in data:
-            raise fail("path", "a file written by FeedforwardDesign.save", f"keys {list(data)}")
-        h = json.loads(str(data["header"]))
-        mats = {k: data[k] for k in data.files if k != "header"}
-    Ts = float(h["Ts"])
+    rtol = check_positive("rtol", rtol)
+    if rtol >= 1.0:
+        raise fail("rtol", "a relative tolerance in (0, 1)", rtol)
+    mats = read_npz(path, _DESIGN_FILE)
+    if "header" not in mats:
+        raise fail("path", _DESIGN_FILE, f"{path} with keys {sorted(mats)}")
+    try:
+        h = json.loads(str(mats.pop("header")))
+    except ValueError as exc:
+        raise fail("path", _DESIGN_FILE, f"{path} with an unreadable header ({exc})") from None
+    if not isinstance(h, dict):
+        raise fail("path", _DESIGN_FILE, f"{path} with a header of type {type(h).__name__}")
+    _verify_digests(path, mats, h)
+    try:
+        Ts = float(h["Ts"])
 
-    def sys(name: str) -> control.StateSpace:
-        return make_ss(*(mats[f"{name}_{p}"] for p in "ABCD"), Ts)
+        def sys(name: str) -> control.StateSpace:
+            return make_ss(*(mats[f"{name}_{p}"] for p in "ABCD"), Ts)
 
-    plant = GeneralizedPlant(sys("P"), int(h["nmeas"]), int(h["ncon"]))
-    Q, M, K = sys("Q"), sys("M"), sys("K")
-    pre = sys("prefilter") if "prefilter_A" in mats else None
-    cert = _certify(plant, Q, M, h["gamma"], rtol)
-    if abs(cert.norm - h["gamma"]) > rtol * h["gamma"]:
-        raise CertificateError(f"{path}: stored gamma {h['gamma']:.9g} but the stored "
+        plant = GeneralizedPlant(sys("P"), int(h["nmeas"]), int(h["ncon"]))
+        Q, M, K = sys("Q"), sys("M"), sys("K")
+        pre = sys("prefilter") if "prefilter_A" in mats else None
+        gamma = float(h["gamma"])
+        fields = (h["kind"], float(h["dc_error"]), int(h["tau"]), bool(h["half_sample"]),
+                  h["method"], h["status"], float(h["wall_time"]), h["settings"],
+                  mats["input_map"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise fail("path", _DESIGN_FILE, f"{path} with a missing or malformed field "
+                   f"({type(exc).__name__}: {exc})") from None
+    kind, dc, tau, half, method, status, wall, settings, imap = fields
+    cert = _certify(plant, Q, M, gamma, rtol)
+    if abs(cert.norm - gamma) > rtol * gamma:
+        raise CertificateError(f"{path}: stored gamma {gamma:.9g} but the stored "
                                f"controller achieves {cert.norm:.9g}")
-    return FeedforwardDesign(h["kind"], K, Q, M, pre, mats["input_map"], float(cert.norm),
-                             cert, float(h["dc_error"]),
-                             plant, int(h["tau"]), Ts, bool(h["half_sample"]), h["method"],
-                             h["status"], float(h["wall_time"]), h["settings"])
+    return FeedforwardDesign(kind, K, Q, M, pre, imap, float(cert.norm), cert, dc, plant, tau,
+                             Ts, half, method, status, wall, settings)
 
 
 def _loop_norm(plant: GeneralizedPlant, Q: control.StateSpace,
@@ -802,15 +943,61 @@ def _certify(plant: GeneralizedPlant, Q: control.StateSpace, M: control.StateSpa
 
 _METHODS = ("lmi", "riccati", "fast")
 
+#: Longest preview accepted, in samples. The preview plant holds ``tau`` delayed copies
+#: of each reference channel, so the full-information solve grows about as the cube of
+#: the state dimension: on the wafer-stage global design tau = 100 takes about 2 s,
+#: 400 about a minute, and MAX_TAU about a quarter of an hour (cubic extrapolation).
+MAX_TAU = 1000
+
+
+def _check_model(model: Any) -> None:
+    """The design model: a ModalModel whose flexible modes are damped.
+
+    The coprime factors stabilise the rigid-body modes only (their state feedback acts
+    on the rigid states), so an undamped flexible mode would stay on the unit circle.
+    """
+    if not isinstance(model, ModalModel):
+        raise fail("model", "a ModalModel", type(model).__name__)
+    nr = model.n_rigid
+    if model.zeta is not None:
+        bad = np.flatnonzero(model.zeta[nr:] <= 0) + nr
+    else:
+        nf = model.n_modes - nr
+        A = np.block([[np.zeros((nf, nf)), np.eye(nf)],
+                      [-np.diag(model.omega[nr:] ** 2), -model.D_m[nr:, nr:]]])
+        ev = np.linalg.eigvals(A)
+        bad = [] if np.all(ev.real < -1e-12 * np.abs(ev)) else ["(D_m)"]
+    if len(bad):
+        raise fail("model", "positive damping on every flexible mode (an undamped mode "
+                   "cannot be stabilised by the rigid-body feedback of the coprime factors)",
+                   f"undamped mode(s) {list(map(int, bad)) if model.zeta is not None else bad}")
+
+
+def _check_ref_modes(ref_modes: Any, n: int) -> list[int]:
+    """Reference modes: a non-empty sequence of distinct integer mode indices in [0, n)."""
+    want = f"a non-empty tuple of distinct integer mode indices in [0, {n})"
+    try:
+        refs = list(ref_modes)
+    except TypeError:
+        raise fail("ref_modes", want, repr(ref_modes)) from None
+    if (not refs or any(isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer))
+                        for i in refs)
+            or min(refs) < 0 or max(refs) >= n or len(set(refs)) != len(refs)):
+        raise fail("ref_modes", want, repr(ref_modes))
+    return [int(i) for i in refs]
+
 
 def _design(kind: str, model: ModalModel, C_perf: np.ndarray, E_ref: np.ndarray,
             input_map: np.ndarray, *, tau: int, Ts: float, W_r0: Any, W_e: Any, method: str,
             F: np.ndarray | None, cancel_sampling_zeros: bool, settings: dict,
             paper_weights: bool = False, solver: str = "CLARABEL") -> FeedforwardDesign:
-    if not isinstance(model, ModalModel):
-        raise fail("model", "a ModalModel", type(model).__name__)
+    _check_model(model)
     if not isinstance(tau, (int, np.integer)) or isinstance(tau, bool) or tau < 0:
         raise fail("tau", "a non-negative integer number of samples", repr(tau))
+    if tau > MAX_TAU:
+        raise fail("tau", f"a preview of at most MAX_TAU = {MAX_TAU} samples (the design "
+                   "state grows by tau per reference channel, the solve about as its cube)",
+                   int(tau))
     if method not in _METHODS:
         raise fail("method", "one of " + ", ".join(map(repr, _METHODS)), repr(method))
     Ts = check_positive("Ts", Ts)
@@ -889,7 +1076,8 @@ def design_global_feedforward(model: ModalModel, shapes: Any, domain: Any, *, ta
         decreasing ``eps`` (kept in ``settings["regularisation"]``, status
         ``"converged_regularised"``), and certifies the best controller on the
         true plant -- gamma is an upper bound, measured within ~2e-5 of the
-        optimum. gamma is non-increasing in ``tau``.
+        optimum. gamma is non-increasing in ``tau``. At most :data:`MAX_TAU` (1000):
+        the cost grows about as ``tau^3`` (about 2 s at ``tau = 100``, a minute at 400).
     Ts : float
         Sample time (paper: 1e-4 s).
     W_r0 : control.StateSpace, optional
@@ -927,14 +1115,16 @@ def design_global_feedforward(model: ModalModel, shapes: Any, domain: Any, *, ta
     """
     from .spatial import spatial_factor, spatial_gram
 
+    _check_model(model)
     n = model.n_modes
+    refs = _check_ref_modes(ref_modes, n)
     if Lt is None:
         Ups = spatial_gram(shapes, domain, weight=weight, quadrature=quadrature, n=n_quad)
+        if Ups.shape != (n, n):
+            raise fail("shapes", f"{n} mode shapes, one per mode of the model",
+                       f"{Ups.shape[0]} shapes")
         Lt = spatial_factor(Ups)
     Lt = as_array("Lt", Lt, shape=(n, n))
-    refs = list(ref_modes)
-    if not refs or min(refs) < 0 or max(refs) >= n:
-        raise fail("ref_modes", f"mode indices in [0, {n})", refs)
     W_e = _paper_We(n) if W_e is None else W_e
     settings = {"paper_weights": bool(paper_weights), "ref_modes": refs,
                 "quadrature": quadrature}
@@ -977,6 +1167,8 @@ def design_local_feedforward(model: ModalModel, points: np.ndarray, *, shapes: A
     InputError
         If the points do not match sensors of the model (without ``shapes``).
     """
+    _check_model(model)
+    refs = _check_ref_modes(ref_modes, model.n_modes)
     pts = as_points("points", points)
     if shapes is None:
         if model.sensor_xy is None:
@@ -988,8 +1180,10 @@ def design_local_feedforward(model: ModalModel, points: np.ndarray, *, shapes: A
                        pts.tolist())
         Lbar = model.L_hat[idx]
     else:
-        Lbar = as_array("shapes(points)", shapes(pts), shape=(len(pts), model.n_modes))
-    refs = list(ref_modes)
+        Lbar = as_array("shapes(points)", shapes(pts), ndim=2)
+        if Lbar.shape != (len(pts), model.n_modes):
+            raise fail("shapes", f"{model.n_modes} mode shapes at {len(pts)} points, one per "
+                       "mode of the model", f"shape {Lbar.shape}")
     W_e = np.eye(len(pts)) if W_e is None else W_e
     settings = {"paper_weights": bool(paper_weights), "ref_modes": refs,
                 "points": pts.tolist()}

@@ -226,19 +226,20 @@ def test_step_response_no_drift(model, global_design):
 
 
 def test_save_load_roundtrip(tmp_path, global_design):
-    from spatial_hinf import CertificateError, load_design
+    from spatial_hinf import load_design
 
     path = global_design.save(tmp_path / "ff")
     back = load_design(path)
     assert back.gamma == pytest.approx(global_design.gamma, rel=1e-9)
     r = np.linspace(0, 1, 500)
     assert np.allclose(back.apply(r), global_design.apply(r))
-    # a tampered controller does not load
+    # a tampered controller does not load (its digest; tests/test_design_file.py has one
+    # test per stored field and one for a forgery that the certificate catches)
     with np.load(path) as data:
         arrays = {k: data[k] for k in data.files}
     arrays["Q_D"] = arrays["Q_D"] * 1.5
     np.savez(tmp_path / "bad.npz", **arrays)
-    with pytest.raises(CertificateError):
+    with pytest.raises(InputError, match="array 'Q_D' does not match its digest"):
         load_design(tmp_path / "bad.npz")
 
 
