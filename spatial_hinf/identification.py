@@ -604,6 +604,21 @@ def _rigid_shapes(xy: np.ndarray, nr: int, center: np.ndarray) -> np.ndarray:
     return np.column_stack(cols[:nr])
 
 
+def _check_rigid_resolvable(xy: np.ndarray, nr: int, center: np.ndarray) -> None:
+    """Refuse sensor layouts on which the affine rigid shapes are linearly dependent.
+
+    Only the rigid rows ``R_rig`` are fitted, from ``L_rig R_rig``; with ``L_rig`` of rank
+    below ``nr`` (every sensor at one point, or, for three rigid modes, all on one line)
+    part of ``R_rig`` is invisible in the data and the fit would return it as zero.
+    """
+    sv = np.linalg.svd(_rigid_shapes(xy, nr, center), compute_uv=False)
+    rank = int(np.sum(sv > 1e-8 * sv[0]))
+    if rank < nr:
+        raise fail("frf.output_xy", f"sensor positions that resolve the {nr} affine rigid-body "
+                   f"shapes (1, x - x_c, y - y_c: at least {nr} sensors, not all on one line)",
+                   f"rigid shapes of rank {rank} on {xy.shape[0]} sensor(s)")
+
+
 def _lsfd(prob: _Problem, wf: np.ndarray, zeta: np.ndarray, Lr: np.ndarray,
           free_rigid: bool, pm: np.ndarray) -> _State:
     """Weighted LSFD with fixed modal poles, then rank-1 residues (start values)."""
@@ -872,6 +887,7 @@ def fit_modal(
         xy = as_array("frf.output_xy", frf.output_xy, shape=(H_all.shape[1], 2))
         ctr = (0.5 * (xy.min(0) + xy.max(0)) if center is None
                else as_array("center", center, shape=(2,)))
+        _check_rigid_resolvable(xy, nr, ctr)
     # band
     if freq_range is None:
         sel = np.arange(freq_all.size)

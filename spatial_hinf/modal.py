@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +23,9 @@ import control
 import numpy as np
 import scipy.linalg
 
+from ._files import atomic_write, output_path, read_npz
 from ._validate import as_array, as_points, check_positive, fail, readonly
+from .errors import InputError
 
 __all__ = ["ModalModel", "FrequencyResponse"]
 
@@ -311,6 +312,8 @@ class FrequencyResponse:
         if H.shape[0] != freq.size:
             raise fail("H", f"shape ({freq.size}, n_out, n_in) (one slice per frequency)",
                        f"shape {H.shape}")
+        if H.shape[1] == 0 or H.shape[2] == 0:
+            raise fail("H", "at least one output and one input", f"shape {H.shape}")
         set_(self, "freq", readonly(freq))
         set_(self, "H", readonly(H))
         if self.output_xy is not None:
@@ -345,30 +348,41 @@ class FrequencyResponse:
         -------
         pathlib.Path
             The file written.
+
+        Raises
+        ------
+        InputError
+            On an empty name or a missing / unwritable directory.
         """
-        path = Path(path)
-        if path.suffix != ".npz":
-            path = path.with_suffix(path.suffix + ".npz")
+        path = output_path("path", path, ".npz")
         arrays = {k: getattr(self, k) for k in ("freq", "H", "output_xy", "input_xy", "variance")
                   if getattr(self, k) is not None}
-        fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".",
-                                   prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, format_version=np.array(1), **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        return atomic_write(path, lambda fh: np.savez(fh, format_version=np.array(1), **arrays))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> FrequencyResponse:
-        """Load data written by :meth:`save` (validated like the constructor)."""
-        with np.load(Path(path), allow_pickle=False) as data:
-            if "freq" not in data or "H" not in data:
-                raise fail("path", "an .npz written by FrequencyResponse.save",
-                           f"keys {list(data)}")
-            kw = {k: data[k] for k in ("output_xy", "input_xy", "variance") if k in data}
+        """Load data written by :meth:`save` (validated like the constructor).
+
+        Parameters
+        ----------
+        path : path-like
+
+        Returns
+        -------
+        FrequencyResponse
+
+        Raises
+        ------
+        InputError
+            If the file is missing, damaged or not written by :meth:`save`; the
+            message names the file.
+        """
+        what = "an .npz written by FrequencyResponse.save"
+        data = read_npz(path, what)
+        if "freq" not in data or "H" not in data:
+            raise fail("path", what, f"{path} with keys {sorted(data)}")
+        kw = {k: data[k] for k in ("output_xy", "input_xy", "variance") if k in data}
+        try:
             return cls(data["freq"], data["H"], **kw)
+        except InputError as exc:
+            raise fail("path", what, f"{path} whose {exc}") from None

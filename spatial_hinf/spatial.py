@@ -66,6 +66,12 @@ __all__ = [
 _RULES = ("trapezoid", "gauss", "grid")
 _DEFAULT_N = {"trapezoid": 200, "gauss": 48, "grid": 200}
 
+#: Most quadrature points per rule (``n_x * n_y``, per triangle for a polygon): the
+#: points and weights alone take 24 bytes each (96 MB here), and the Gram matrix's error
+#: stops decreasing long before (Gauss: 48 x 48 points is exact to rounding for the
+#: benchmark's shapes).
+MAX_QUAD_POINTS = 4_000_000
+
 
 # --------------------------------------------------------------------- helpers
 def _check_rule(rule: Any) -> str:
@@ -86,6 +92,10 @@ def _check_n(n: Any, rule: str, name: str = "n", minimum: int = 2) -> tuple[int,
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < minimum:
             raise fail(name, f"integer point counts >= {minimum}", repr(n))
         out.append(int(v))
+    if out[0] * out[1] > MAX_QUAD_POINTS:
+        raise fail(name, f"at most MAX_QUAD_POINTS = {MAX_QUAD_POINTS} quadrature points "
+                   "(n_x * n_y; each point costs one evaluation of every mode shape)",
+                   f"{out[0]} x {out[1]} = {out[0] * out[1]}")
     return out[0], out[1]
 
 
