@@ -27,6 +27,7 @@ from .feedforward import (
     load_design,
 )
 from .identification import ModalFit, fit_modal
+from .io import read_frf, write_frf
 from .modal import FrequencyResponse, ModalModel
 from .plant import GeneralizedPlant, lowpass2, preview_plant, reference_weight
 from .plate import FreeFreePlate
@@ -60,11 +61,13 @@ __all__ = [
     "load_design",
     "lowpass2",
     "preview_plant",
+    "read_frf",
     "reference_weight",
     "spatial_factor",
     "spatial_gram",
     "spatial_norm",
     "sweep",
+    "write_frf",
     "FreeFreePlate",
     "FrequencyResponse",
     "InfeasibleError",

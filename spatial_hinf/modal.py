@@ -18,6 +18,7 @@ import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import control
 import numpy as np
@@ -335,6 +336,47 @@ class FrequencyResponse:
     def n_inputs(self) -> int:
         """Number of inputs."""
         return self.H.shape[2]
+
+    def to_frd(self) -> control.FrequencyResponseData:
+        """The data as python-control's FRD: ``(n_out, n_in, n_freq)`` at ``omega`` in rad/s.
+
+        Returns
+        -------
+        control.FrequencyResponseData
+        """
+        return control.FrequencyResponseData(np.transpose(self.H, (1, 2, 0)).copy(),
+                                             2 * np.pi * self.freq)
+
+    @classmethod
+    def from_frd(cls, frd: control.FrequencyResponseData, *, output_xy: Any = None,
+                 input_xy: Any = None, variance: Any = None) -> FrequencyResponse:
+        """Build from python-control's FRD (response ``(n_out, n_in, n_freq)``, rad/s).
+
+        Parameters
+        ----------
+        frd : control.FrequencyResponseData
+            Continuous-time frequency response data.
+        output_xy, input_xy, variance : array_like, optional
+            As in the constructor (FRD objects carry no geometry or variance).
+
+        Returns
+        -------
+        FrequencyResponse
+            ``freq = omega / (2 pi)`` in Hz, ``H`` moved to ``(n_freq, n_out, n_in)``.
+
+        Raises
+        ------
+        InputError
+            If ``frd`` is not an FRD object, or its data fail the constructor's checks.
+        """
+        if not isinstance(frd, control.FrequencyResponseData):
+            raise fail("frd", "a control.FrequencyResponseData", type(frd).__name__)
+        # ``frdata`` (python-control >= 0.10.1) replaces the deprecated ``fresp``
+        data = getattr(frd, "frdata", None)
+        data = frd.fresp if data is None else data
+        H = np.asarray(data).reshape(frd.noutputs, frd.ninputs, -1)
+        return cls(np.asarray(frd.omega) / (2 * np.pi), np.transpose(H, (2, 0, 1)),
+                   output_xy=output_xy, input_xy=input_xy, variance=variance)
 
     def save(self, path: str | os.PathLike) -> Path:
         """Save to a ``.npz`` file atomically (temporary file, then rename).
