@@ -19,6 +19,7 @@ from .errors import (
     SolverError,
     SpatialHinfError,
 )
+from .estimate import estimate_frf, simulate_records
 from .feedforward import (
     FeedforwardDesign,
     default_reference_weight,
@@ -53,6 +54,7 @@ __all__ = [
     "check_assumptions",
     "complete_shapes",
     "default_reference_weight",
+    "estimate_frf",
     "design_global_feedforward",
     "design_local_feedforward",
     "fit_modal",
@@ -63,6 +65,7 @@ __all__ = [
     "preview_plant",
     "read_frf",
     "reference_weight",
+    "simulate_records",
     "spatial_factor",
     "spatial_gram",
     "spatial_norm",
