@@ -473,15 +473,15 @@ def run_config(cfg: StudyConfig, *, out: Any = None, json_metrics: bool = True,
         raise fail(cfg.name("control", "sensor_xy"), f"{N_LOCAL} local sensors (the feedback "
                    "loop of the study)", f"{len(cfg.get('control', 'sensor_xy'))} points")
     frf = _frf(cfg, stage, progress)
+    act = _match(cfg.name("control", "actuator_xy"), cfg.require("control", "actuator_xy"),
+                 frf.input_xy)
+    sen = _match(cfg.name("control", "sensor_xy"), cfg.require("control", "sensor_xy"),
+                 frf.output_xy)
     progress("2/6 identifying the modal model (structured least squares, step I1)")
     fit = fit_modal(frf, n_flex=cfg.require("identification", "n_flex"),
                     n_rigid=cfg.get("identification", "n_rigid", 3),
                     weights=cfg.get("identification", "weights", "relative"),
                     freq_range=cfg.get("identification", "freq_range"))
-    act = _match(cfg.name("control", "actuator_xy"), cfg.require("control", "actuator_xy"),
-                 fit.model.actuator_xy)
-    sen = _match(cfg.name("control", "sensor_xy"), cfg.require("control", "sensor_xy"),
-                 fit.model.sensor_xy)
     model = fit.model.select(inputs=act)
     progress("3/6 completing the mode shapes over the stage (step I2)")
     shapes = complete_shapes(fit.model, domain=Rectangle(0.0, 0.0, stage.lx, stage.ly))
