@@ -278,12 +278,22 @@ def _write_uff(frf: FrequencyResponse, p: Path, H: np.ndarray, response: str,
                 abscissa_axis_units_lab="Hz", ordinate_spec_data_type=_UFF_CODE[response],
                 orddenom_spec_data_type=13, id1="spatial_hinf.write_frf",
                 rsp_ent_name="output", ref_ent_name="input"))
+    # pyuff re-scans the whole file after every dataset it appends (quadratic in their
+    # number); a UFF file is a concatenation of datasets, so each is written to a file of
+    # its own and the files are joined
+    one = p.with_name(p.name + ".one")
     try:
-        pyuff.UFF(str(tmp)).write_sets(sets, mode="add")
+        with open(tmp, "wb") as out:
+            for ds in sets:
+                if one.exists():
+                    one.unlink()
+                pyuff.UFF(str(one)).write_sets([ds], mode="add")
+                out.write(one.read_bytes())
         os.replace(tmp, p)
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        for f in (tmp, one):
+            if f.exists():
+                f.unlink()
 
 
 # ----------------------------------------------------------------------------- MAT
