@@ -944,9 +944,10 @@ def _certify(plant: GeneralizedPlant, Q: control.StateSpace, M: control.StateSpa
 _METHODS = ("lmi", "riccati", "fast")
 
 #: Longest preview accepted, in samples. The preview plant holds ``tau`` delayed copies
-#: of each reference channel, so the full-information solve grows about as the cube of
-#: the state dimension: on the wafer-stage global design tau = 100 takes about 2 s,
-#: 400 about a minute, and MAX_TAU about a quarter of an hour (cubic extrapolation).
+#: of each reference channel, so the full-information solve grows with a power of the
+#: state dimension between 2 and 3: the wafer-stage global design (method "fast") took
+#: 0.8 s at tau = 5, 8 s at 100 and 26 s at 200 (one thread, shared 2-core machine), so
+#: MAX_TAU costs tens of minutes; beyond it the dense matrices alone reach gigabytes.
 MAX_TAU = 1000
 
 
@@ -1077,7 +1078,7 @@ def design_global_feedforward(model: ModalModel, shapes: Any, domain: Any, *, ta
         ``"converged_regularised"``), and certifies the best controller on the
         true plant -- gamma is an upper bound, measured within ~2e-5 of the
         optimum. gamma is non-increasing in ``tau``. At most :data:`MAX_TAU` (1000):
-        the cost grows about as ``tau^3`` (about 2 s at ``tau = 100``, a minute at 400).
+        the cost grows faster than ``tau^2`` (measured 8 s at ``tau = 100``, 26 s at 200).
     Ts : float
         Sample time (paper: 1e-4 s).
     W_r0 : control.StateSpace, optional
