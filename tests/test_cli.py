@@ -247,3 +247,31 @@ def test_a_different_stage_runs_end_to_end(tmp_path):
     assert m["global"]["peak_ez"] < 0.2 * m["local"]["peak_ez"]
     d = load_design(tmp_path / "o" / "controller.npz")
     assert d.certificate.ok and d.input_map.shape == (1, 1)
+
+
+def test_data_without_coordinates(tmp_path):
+    """FRF files and time records without coordinates need [identification] layouts."""
+    from spatial_hinf import FrequencyResponse, write_frf
+
+    frf = FrequencyResponse([10.0, 20.0], np.ones((2, 5, 4)))
+    write_frf(frf, tmp_path / "f.mat")
+    text = BASE.replace('source = "benchmark"', 'source = "frf"\nfile = "f.mat"')
+    with pytest.raises(InputError, match=r"\[identification\] sensor_xy: expected sensor_xy "
+                                         r"and actuator_xy \(the data have no coordinates\)"):
+        run_config(_cfg(tmp_path, text), progress=lambda m: None)
+    text = text.replace("[identification]\n", "[identification]\nsensor_xy = [[0.0, 0.0]]\n"
+                        "actuator_xy = [[0.0, 0.0]]\n")
+    with pytest.raises(InputError, match=r"\[identification\] sensor_xy: expected 5 points, "
+                                         r"one per channel"):
+        run_config(_cfg(tmp_path, text), progress=lambda m: None)
+    np.savez(tmp_path / "r.npz", u=np.zeros((10, 4)))
+    text = BASE.replace('source = "benchmark"', 'source = "time"\nfiles = ["r.npz"]\nfs = 1e4')
+    with pytest.raises(InputError, match=r"\[data\] files: expected files with arrays u .* "
+                                         r"\['u'\]"):
+        run_config(_cfg(tmp_path, text), progress=lambda m: None)
+    p = tmp_path / "t.toml"
+    p.write_text("data = 1\n")
+    with pytest.raises(InputError, match=r"t\.toml: data: expected a table \[data\]"):
+        load_config(p)
+    with pytest.raises(InputError, match="config: expected a file name"):
+        load_config("")
