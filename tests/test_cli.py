@@ -275,3 +275,22 @@ def test_data_without_coordinates(tmp_path):
         load_config(p)
     with pytest.raises(InputError, match="config: expected a file name"):
         load_config("")
+
+
+@pytest.mark.slow
+def test_identified_truth_polygon_region_csv_data(tmp_path):
+    """A measured stage: FRF from a CSV file, a polygon of interest, simulated on the
+    identified model (there is no other truth)."""
+    from spatial_hinf import write_frf
+
+    ws = WaferStage()
+    write_frf(ws.measure_frf(ws.default_freq(800), noise=0.01, seed=5), tmp_path / "m.csv")
+    poly = [[0.1, 0.06], [0.36, 0.06], [0.4, 0.3], [0.08, 0.3]]
+    text = (BASE.replace('shape = "disc"\ncenter = [0.23, 0.18]\nradius = 0.15',
+                         f'shape = "polygon"\nvertices = {poly}')
+            .replace('source = "benchmark"', 'source = "frf"\nfile = "m.csv"')
+            + '[trajectory]\npoi_center = [0.23, 0.18]\npoi_radius = 0.1\n'
+              '[truth]\nmodel = "identified"\n')
+    m = run_config(_cfg(tmp_path, text), out=tmp_path / "o", progress=lambda s: None)
+    assert m["global"]["peak_ez"] < 0.5 * m["local"]["peak_ez"]
+    assert math.isnan(m["noise"]) and m["seed"] is None

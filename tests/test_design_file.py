@@ -287,3 +287,21 @@ def test_preview_is_bounded(ws, model, shapes, tau):
     with pytest.raises(InputError, match=rf"tau: expected a preview of at most MAX_TAU = "
                                          rf"{MAX_TAU}.* found {tau}"):
         design_global_feedforward(model, shapes, ws.wafer, tau=tau)
+
+
+def test_export_without_prefilter(ws, model, shapes, tmp_path):
+    """An explicit W_r0 puts the whole weight in Q: no prefilter block is exported."""
+    from spatial_hinf import default_reference_weight
+
+    d = design_global_feedforward(model, shapes, ws.wafer, W_r0=default_reference_weight())
+    assert d.prefilter is None
+    js = _load_json(d.export(tmp_path / "k.json"))
+    assert js["order"] == ["input_map", "Q", "M"]
+    u_ref = d.apply(js["test_r"])
+    assert np.array_equal(js["test_u"], u_ref)
+    # with the boost (DC gain 1e6 on poles at 0.3 Hz) inside Q, rounding in another order
+    # (B @ u per sample instead of u @ B.T at once) is amplified by Q's slow states: the
+    # loop agrees to ~6e-9 of the peak force, against 1e-13 for the default split with
+    # the boost's inverse as prefilter (test_export_reproduces_apply)
+    err = np.abs(_run_export(js, js["test_r"]) - u_ref).max() / np.abs(u_ref).max()
+    assert err <= 1e-7
