@@ -251,10 +251,8 @@ def simulate_records(model: ModalModel, u: Any, fs: float, *, noise: float = 0.0
             b, a = scipy.signal.ss2tf(*sysd[:4])
             eta[:, i] = scipy.signal.lfilter(b[0], a, f[:, i])
     else:
-        from .feedforward import _dlsim
-
         G = model.discretize(Ts, outputs="modal")
-        eta = _dlsim(G, u)
+        _, eta, _ = scipy.signal.dlsim((*(np.asarray(m) for m in (G.A, G.B, G.C, G.D)), Ts), u)
     y = eta @ model.L_hat.T
     if noise > 0:
         rng = np.random.default_rng(seed)

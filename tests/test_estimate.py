@@ -151,3 +151,20 @@ def test_simulate_records_arguments(truth):
         simulate_records(truth, np.zeros((10, 3)), FS)
     with pytest.raises(InputError, match="noise: expected a finite non-negative"):
         simulate_records(truth, np.zeros((10, 8)), FS, noise=-1)
+
+
+@pytest.mark.parametrize("coupling", [0.0, 0.3])
+def test_simulate_records_is_the_zoh_system(coupling):
+    """Per-mode filtering (modal damping) or state space (viscous D_m) equals the ZOH
+    discretisation of eq. (2) run as one state-space system."""
+    from spatial_hinf.feedforward import _dlsim
+
+    m = WaferStage(damping_coupling=coupling).truth_model(n_modes=9)
+    u = np.random.default_rng(0).standard_normal((3000, 8))
+    y_ss = _dlsim(m.discretize(1.0 / FS, outputs="modal"), u) @ m.L_hat.T
+    y = simulate_records(m, u, FS)
+    # the rigid modes' double pole at z = 1 as a polynomial filter: ~1e-8 of the drift
+    assert np.abs(y - y_ss).max() <= 1e-7 * np.abs(y_ss).max()
+    noisy = simulate_records(m, u, FS, noise=0.01, seed=3)
+    ratio = np.std(noisy - y, axis=0) / np.sqrt(np.mean(y ** 2, axis=0))
+    assert np.all(np.abs(ratio - 0.01) < 0.002)  # 1 % of each sensor's RMS
