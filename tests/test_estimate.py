@@ -157,11 +157,10 @@ def test_simulate_records_arguments(truth):
 def test_simulate_records_is_the_zoh_system(coupling):
     """Per-mode filtering (modal damping) or state space (viscous D_m) equals the ZOH
     discretisation of eq. (2) run as one state-space system."""
-    from spatial_hinf.feedforward import _dlsim
-
     m = WaferStage(damping_coupling=coupling).truth_model(n_modes=9)
     u = np.random.default_rng(0).standard_normal((3000, 8))
-    y_ss = _dlsim(m.discretize(1.0 / FS, outputs="modal"), u) @ m.L_hat.T
+    G = m.discretize(1.0 / FS)
+    _, y_ss, _ = scipy.signal.dlsim((*(np.asarray(a) for a in (G.A, G.B, G.C, G.D)), 1 / FS), u)
     y = simulate_records(m, u, FS)
     # the rigid modes' double pole at z = 1 as a polynomial filter: ~1e-8 of the drift
     assert np.abs(y - y_ss).max() <= 1e-7 * np.abs(y_ss).max()
