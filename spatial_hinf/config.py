@@ -520,8 +520,18 @@ def run_config(cfg: StudyConfig, *, out: Any = None, json_metrics: bool = True,
         glob.export(outdir / f"{stem}.mat")
         glob.export(outdir / f"{stem}.json")
         if figures:
-            _figures(outdir, frf, fit, sims, floor, progress)
+            _figures(outdir, frf, fit, shapes, stage, sims, floor, progress)
         _report(outdir / "report.md", metrics, fit, glob)
+        src = cfg.get("data", "source")
+        what = {"benchmark": "a simulated measurement of the benchmark plate",
+                "frf": f"the FRF file {cfg.get('data', 'file')}",
+                "time": f"time records {cfg.get('data', 'files')}"}[src]
+        head = (f"Configuration {cfg.source}: data from {what} ({frf.n_outputs} sensors x "
+                f"{frf.n_inputs} actuators, {frf.freq.size} lines), simulated on the "
+                f"{cfg.get('truth', 'model', 'benchmark')} truth; controller "
+                f"{stem}.npz / .mat / .json.\n\n")
+        rep = outdir / "report.md"
+        rep.write_text(head + rep.read_text())
         if json_metrics:
             (outdir / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
@@ -553,9 +563,9 @@ def _metrics(sims: dict, floor: dict, glob: Any, fit: Any, truth: Any,
     return m
 
 
-def _figures(outdir: Path, frf: Any, fit: Any, sims: dict, floor: dict,
-             progress: Callable[[str], None]) -> None:
-    """FRF fit (Fig. 8), local errors (Fig. 11) and e_z (Fig. 12) for any layout."""
+def _figures(outdir: Path, frf: Any, fit: Any, shapes: Any, stage: Any, sims: dict,
+             floor: dict, progress: Callable[[str], None]) -> None:
+    """The study's figures (paper Figs. 8-12) for any layout and region."""
     try:
         from .plotting import COLORS, require_matplotlib
 
@@ -573,6 +583,37 @@ def _figures(outdir: Path, frf: Any, fit: Any, sims: dict, floor: dict,
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(outdir / "fig08_frf_fit.png", dpi=110)
+    plt.close(fig)
+    # Fig. 9: the first two completed flexible shapes, the region of interest hatched
+    XX, YY = np.meshgrid(np.linspace(0.0, stage.lx, 60), np.linspace(0.0, stage.ly, 48))
+    pts = np.column_stack([XX.ravel(), YY.ravel()])
+    L = shapes(pts)
+    inside = stage.wafer.contains(pts).reshape(XX.shape).astype(float)
+    nr = fit.model.n_rigid
+    flex = list(range(nr, min(nr + 2, L.shape[1])))
+    if flex:
+        fig, axs9 = plt.subplots(1, len(flex), figsize=(5 * len(flex), 3.8), squeeze=False)
+        for ax, j in zip(axs9[0], flex, strict=True):
+            cs = ax.pcolormesh(XX, YY, L[:, j].reshape(XX.shape), shading="auto",
+                               cmap="RdBu_r")
+            ax.contour(XX, YY, inside, levels=[0.5], colors="k", linestyles="--")
+            ax.plot(*frf.output_xy.T, "k.", ms=4)
+            ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal",
+                   title=f"flexible mode {j - nr + 1} (completed)")
+            fig.colorbar(cs, ax=ax, label="shape [-]")
+        fig.tight_layout()
+        fig.savefig(outdir / "fig09_mode_shapes.png", dpi=110)
+        plt.close(fig)
+    s0 = next(iter(sims.values()))
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
+    a1.plot(s0.t, s0.r * 1e3, "k")
+    a1.set(ylabel="r_z [mm]", title="Reference and point of interest (Fig. 10)")
+    a2.plot(s0.t, s0.rho[:, 0], label="x")
+    a2.plot(s0.t, s0.rho[:, 1], label="y")
+    a2.set(xlabel="time [s]", ylabel="rho [m]")
+    a2.legend()
+    fig.tight_layout()
+    fig.savefig(outdir / "fig10_reference.png", dpi=110)
     plt.close(fig)
     fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8, 7))
     for name, s in sims.items():
