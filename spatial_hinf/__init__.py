@@ -19,6 +19,7 @@ from .errors import (
     SolverError,
     SpatialHinfError,
 )
+from .estimate import estimate_frf, simulate_records
 from .feedforward import (
     FeedforwardDesign,
     default_reference_weight,
@@ -27,6 +28,7 @@ from .feedforward import (
     load_design,
 )
 from .identification import ModalFit, fit_modal
+from .io import read_frf, write_frf
 from .modal import FrequencyResponse, ModalModel
 from .plant import GeneralizedPlant, lowpass2, preview_plant, reference_weight
 from .plate import FreeFreePlate
@@ -52,6 +54,7 @@ __all__ = [
     "check_assumptions",
     "complete_shapes",
     "default_reference_weight",
+    "estimate_frf",
     "design_global_feedforward",
     "design_local_feedforward",
     "fit_modal",
@@ -60,11 +63,14 @@ __all__ = [
     "load_design",
     "lowpass2",
     "preview_plant",
+    "read_frf",
     "reference_weight",
+    "simulate_records",
     "spatial_factor",
     "spatial_gram",
     "spatial_norm",
     "sweep",
+    "write_frf",
     "FreeFreePlate",
     "FrequencyResponse",
     "InfeasibleError",

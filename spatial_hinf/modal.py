@@ -15,16 +15,18 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import control
 import numpy as np
 import scipy.linalg
 
+from ._files import atomic_write, output_path, read_npz
 from ._validate import as_array, as_points, check_positive, fail, readonly
+from .errors import InputError
 
 __all__ = ["ModalModel", "FrequencyResponse"]
 
@@ -311,6 +313,8 @@ class FrequencyResponse:
         if H.shape[0] != freq.size:
             raise fail("H", f"shape ({freq.size}, n_out, n_in) (one slice per frequency)",
                        f"shape {H.shape}")
+        if H.shape[1] == 0 or H.shape[2] == 0:
+            raise fail("H", "at least one output and one input", f"shape {H.shape}")
         set_(self, "freq", readonly(freq))
         set_(self, "H", readonly(H))
         if self.output_xy is not None:
@@ -333,6 +337,47 @@ class FrequencyResponse:
         """Number of inputs."""
         return self.H.shape[2]
 
+    def to_frd(self) -> control.FrequencyResponseData:
+        """The data as python-control's FRD: ``(n_out, n_in, n_freq)`` at ``omega`` in rad/s.
+
+        Returns
+        -------
+        control.FrequencyResponseData
+        """
+        return control.FrequencyResponseData(np.transpose(self.H, (1, 2, 0)).copy(),
+                                             2 * np.pi * self.freq)
+
+    @classmethod
+    def from_frd(cls, frd: control.FrequencyResponseData, *, output_xy: Any = None,
+                 input_xy: Any = None, variance: Any = None) -> FrequencyResponse:
+        """Build from python-control's FRD (response ``(n_out, n_in, n_freq)``, rad/s).
+
+        Parameters
+        ----------
+        frd : control.FrequencyResponseData
+            Continuous-time frequency response data.
+        output_xy, input_xy, variance : array_like, optional
+            As in the constructor (FRD objects carry no geometry or variance).
+
+        Returns
+        -------
+        FrequencyResponse
+            ``freq = omega / (2 pi)`` in Hz, ``H`` moved to ``(n_freq, n_out, n_in)``.
+
+        Raises
+        ------
+        InputError
+            If ``frd`` is not an FRD object, or its data fail the constructor's checks.
+        """
+        if not isinstance(frd, control.FrequencyResponseData):
+            raise fail("frd", "a control.FrequencyResponseData", type(frd).__name__)
+        # ``frdata`` (python-control >= 0.10.1) replaces the deprecated ``fresp``
+        data = getattr(frd, "frdata", None)
+        data = frd.fresp if data is None else data
+        H = np.asarray(data).reshape(frd.noutputs, frd.ninputs, -1)
+        return cls(np.asarray(frd.omega) / (2 * np.pi), np.transpose(H, (2, 0, 1)),
+                   output_xy=output_xy, input_xy=input_xy, variance=variance)
+
     def save(self, path: str | os.PathLike) -> Path:
         """Save to a ``.npz`` file atomically (temporary file, then rename).
 
@@ -345,30 +390,41 @@ class FrequencyResponse:
         -------
         pathlib.Path
             The file written.
+
+        Raises
+        ------
+        InputError
+            On an empty name or a missing / unwritable directory.
         """
-        path = Path(path)
-        if path.suffix != ".npz":
-            path = path.with_suffix(path.suffix + ".npz")
+        path = output_path("path", path, ".npz")
         arrays = {k: getattr(self, k) for k in ("freq", "H", "output_xy", "input_xy", "variance")
                   if getattr(self, k) is not None}
-        fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".",
-                                   prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, format_version=np.array(1), **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        return atomic_write(path, lambda fh: np.savez(fh, format_version=np.array(1), **arrays))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> FrequencyResponse:
-        """Load data written by :meth:`save` (validated like the constructor)."""
-        with np.load(Path(path), allow_pickle=False) as data:
-            if "freq" not in data or "H" not in data:
-                raise fail("path", "an .npz written by FrequencyResponse.save",
-                           f"keys {list(data)}")
-            kw = {k: data[k] for k in ("output_xy", "input_xy", "variance") if k in data}
+        """Load data written by :meth:`save` (validated like the constructor).
+
+        Parameters
+        ----------
+        path : path-like
+
+        Returns
+        -------
+        FrequencyResponse
+
+        Raises
+        ------
+        InputError
+            If the file is missing, damaged or not written by :meth:`save`; the
+            message names the file.
+        """
+        what = "an .npz written by FrequencyResponse.save"
+        data = read_npz(path, what)
+        if "freq" not in data or "H" not in data:
+            raise fail("path", what, f"{path} with keys {sorted(data)}")
+        kw = {k: data[k] for k in ("output_xy", "input_xy", "variance") if k in data}
+        try:
             return cls(data["freq"], data["H"], **kw)
+        except InputError as exc:
+            raise fail("path", what, f"{path} whose {exc}") from None
