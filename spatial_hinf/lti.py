@@ -278,9 +278,8 @@ def plant_copy_loop(pt: Partition, af: np.ndarray, bf: np.ndarray, ak, bk, ck, d
     ``(A + B2 C_K + B2 D_K C2, B1 + B2 D_K D21, C1 + D12 C_K + D12 D_K C2, D11 + D12 D_K
     D21)``, realised with the controller's own matrices as ``A_K + B_K C2`` and
     ``B_K D21`` (for ``y = w``: ``A_K`` and ``B_K``); the closed-loop spectrum is that of
-    this system and of ``A_f``. The full loop's
-    realisation can carry rounding noise far above the norm (measured 1.2e-4 against
-    2.3e-5 on the 8-actuator wafer-stage feedforward plant, ``||P11|| = 5e6``).
+    this system and of ``A_f``. The full loop's realisation carries rounding noise of
+    about ``eps ||P11||``, which can exceed the norm of a nearly exact tracking loop.
     """
     if np.shape(ak) != pt.A.shape:
         return None

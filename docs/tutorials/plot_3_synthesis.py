@@ -31,7 +31,7 @@ instead of being returned.
 # ----------------------------------------
 # The example of SLICOT's ``SB10DD`` routine: a discrete plant with 6 states,
 # 5 inputs (3 disturbances, 2 controls) and 5 outputs (3 errors, 2
-# measurements). Its optimal gamma is 111.29319 (DESIGN.md section 10, by
+# measurements). Its optimal gamma is 111.29319 (SLICOT's reference result, by
 # bisection with stability checks and, independently, by a bilinear map and
 # SB10AD). The generalized plant is partitioned as in SLICOT/python-control:
 # inputs ``[w; u]``, outputs ``[z; y]``, the controller closes ``u = K y``.
@@ -106,6 +106,14 @@ for method in ("riccati", "lmi"):
     print(f"          certificate: stable={cert.stable} (spectral radius "
           f"{cert.spectral_bound:.6f}), recomputed norm {cert.norm:.5f} <= "
           f"{cert.gamma_claimed:.5f} (1 + {cert.tol:g}): {cert.ok}")
+
+# %%
+# Every result records each strategy of the engine's table it tried (the chain of
+# exact reductions, what the solver claimed, what was certified, the lower bound it
+# justifies): ``res.report()`` prints them. ``status`` is ``"converged"`` only when the
+# certified gamma is within ``gamma_tol`` of such a bound, ``"feasible"`` otherwise.
+# The docs page "How hinfsyn works" explains the table.
+print(results["riccati"].report() if "riccati" in results else "")
 
 # %%
 # Two things to read in these lines. The Riccati bisection brackets the optimum

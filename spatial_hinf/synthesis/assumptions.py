@@ -241,8 +241,7 @@ def infeasibility_hint(P: control.StateSpace, nmeas: int, ncon: int) -> str:
     """A one-line hint naming the failed stabilisability/detectability test, if any.
 
     Only the two PBH tests of :func:`check_assumptions` are run (the rank and axis-zero
-    checks are not needed for the hint; measured: they took 0.1 s of a 0.17 s Riccati
-    synthesis of the wafer-stage tracking plant).
+    checks are not needed for the hint and cost more than a small synthesis).
     """
     try:
         validate_plant(P, nmeas, ncon)

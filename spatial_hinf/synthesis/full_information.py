@@ -53,12 +53,10 @@ def _x_psd(X: np.ndarray, x_scale: float, cost_scale: np.ndarray | None) -> tupl
       exact tracking, so ``x_scale`` is a cost scale, not ``||X||``);
     * per state, in units of the open-loop cost ``d = sqrt(diag(W_o))``
       (:func:`_open_loop_cost_scale`): ``min eig (D^-1 X D^-1) >= -X_PSD_RTOL``. A
-      reference state whose open-loop cost is huge (the 1e6 boost of ``W_f``:
-      ``W_o ~ 5e10`` on the wafer-stage plant) but which the controls nearly cancel
-      (8 actuators, 9 modes: near-exact tracking, ``X ~ 1e-6`` there) carries an
-      absolute rounding error of ``eps W_o ~ 1e-5`` in ``X`` -- measured
-      ``-5.7e-6`` (of ``||X|| = 0.12``) at every level from 1e-3 to 1e11, i.e.
-      ``-5e-16`` in these units. The global test rejected all of them.
+      reference state whose open-loop cost ``W_o`` is huge (a reference weight with a
+      large low-frequency boost) but which the controls nearly cancel (near-exact
+      tracking, ``X`` small there) carries an absolute rounding error of ``eps W_o``
+      in ``X``, far above ``||X||`` relative but at rounding level in these units.
 
     Parameters
     ----------
@@ -237,16 +235,13 @@ class FullInformation:
         ``D12 = 0``) is solvable too -- the discrete FI conditions need
         ``D12'D12 + B2'XB2 > 0``, not ``D12'D12 > 0`` (Stoorvogel 1992) -- but its
         central controllers are near-deadbeat and their low-frequency gain, which
-        must cancel the 1e6 reference boost, is set by rounding (measured at
-        tau = 1: the achieved norm of the central controller at a fixed level
-        scatters by 5e-4 under 1e-13 perturbations of the plant). It is
-        therefore solved regularised, ``z_eps = [z; eps u]`` (``R_uu += eps^2``),
+        must cancel the reference boost, is set by rounding. It is therefore solved
+        regularised, ``z_eps = [z; eps u]`` (``R_uu += eps^2``),
         for the decreasing ``eps`` of :attr:`EPS` until two in a row do not
         improve, and the controller with the smallest norm *on the true plant*
         is kept. Adding an output can only raise the norm, so every level is an
         upper bound on the true problem's, and each controller is verified on
-        the true plant (measured: the regularised optimum converges like
-        ``eps^2`` down to a ~1e-5 relative noise floor).
+        the true plant (the regularised optimum converges like ``eps^2``).
         """
         Q = self.exact_inverse()
         if Q is not None:

@@ -140,11 +140,10 @@ def _sym(e: Any) -> Any:
     return 0.5 * (e + e.T)
 
 
-#: Clarabel settings tried first (then Clarabel's defaults). Measured on the SLICOT SB10DD
-#: example, whose (R, S) have an inherent eigenvalue spread of about 3e4: with the default
-#: static KKT regularisation (1e-8) the elimination optimum stalls 2e-5 to 3e-5 above
-#: gamma_opt whatever the tolerances; 1e-10 to 1e-12 brings it to 1e-6 to 3e-6 with status
-#: optimal (1e-14 is too little: 8e-5).
+#: Clarabel settings tried first (then Clarabel's defaults). The static regularisation of
+#: the KKT system bounds the attainable accuracy of the optimum relative to the spread of
+#: (R, S): at Clarabel's default (1e-8) an inherent spread of 1e4 leaves the optimum about
+#: 1e-5 high; 1e-11 keeps it near 1e-6 while the factorisation stays stable.
 CLARABEL_SETTINGS: dict[str, float] = {"static_regularization_constant": 1e-11}
 
 
@@ -329,7 +328,8 @@ def _controller_lmi(
     x = np.eye(x.shape[0])
     th = cp.Variable((k + m2, k + p2))
     # a tiny penalty theta_weight ||Theta||_F selects a moderate realisation and keeps the
-    # conic problem bounded (measured: without it Clarabel fails on near-degenerate X)
+    # conic problem bounded (the controller variables are otherwise free along the
+    # directions a near-degenerate X does not constrain)
     g = cp.Variable(nonneg=True)
     if discrete:
         # [[X^-1, Acl, Bcl, 0], [Acl^T, X, 0, Ccl^T], [Bcl^T, 0, g I, Dcl^T],
@@ -808,8 +808,8 @@ def lmi_continuous(
     gamma_tol : float
         Relative back-off ``delta = gamma_tol / 2`` of the centring step.
     eps : float
-        Strictness margin of the elimination LMIs (measured: 0 instead of 1e-9 moved the
-        SB10DD result from 111.35 to 111.53 and did not rescue the 1e6-weight plant).
+        Strictness margin of the elimination LMIs (a strict inequality keeps the optimal
+        point in the interior, where the controller reconstruction is well defined).
     discrete : bool
         Use the discrete-time bounded real lemma (docs "How hinfsyn works" formulas) instead of
         the continuous one; ``pt`` is then a discrete plant.
@@ -841,16 +841,15 @@ def lmi_continuous(
     try:
         r, s, gopt, st1, it1 = _elimination(pt, solver, None, eps, discrete)
     except SolverError:
-        # measured: on the 1e6-weight plant the u/y-scaled kernels made Clarabel fail while
-        # the unscaled ones did not (the kernels are the same subspaces)
+        # the kernels are the same subspaces either way: the unscaled basis is the one the
+        # caller's balancing prepared
         pt = pt0
         su = np.ones(pt.B2.shape[1])
         sy = np.ones(pt.C2.shape[0])
         r, s, gopt, st1, it1 = _elimination(pt, solver, None, eps, discrete)
     zs = 1.0  # z was divided by zs (the caller's normalisation missed gamma ~ 1)
     if 0.0 < gopt and not 1e-2 <= gopt <= 1e2:
-        # measured: a coarse regularised Riccati level 4e4 times the optimum (singular
-        # plant) left gopt = 4e-4, and every centring LMI then failed; z / gopt instead
+        # the centring LMIs' absolute margins need an optimum of order one: z / gopt
         try:
             pz = pt.replace(C1=pt.C1 / gopt, D11=pt.D11 / gopt, D12=pt.D12 / gopt)
             r2, s2, g2, st2_, i2_ = _elimination(pz, solver, None, eps, discrete)
@@ -863,11 +862,9 @@ def lmi_continuous(
     # state coordinates do not enter it). First while the spread of (R, S) shrinks; then,
     # from there, while gamma falls: where the Riccati solutions are singular (e.g. square
     # D12 and stable zeros of P12) the optimal (R, S) lie at infinity and their spread
-    # grows from step to step while gamma falls (measured on a seeded regular plant:
-    # 3.54991, 3.54855, 3.54852, 3.54850 against the Riccati optimum 3.54844; stopping at
-    # the first growth kept 2.2e-4). The controller is reconstructed in the last
-    # coordinates first and, if that misses, in the spread rule's (in which the
-    # reconstruction measured more robust).
+    # grows from step to step while gamma falls, so stopping at the first growth would
+    # stop short of the optimum. The controller is reconstructed in the last coordinates
+    # first and, if that misses, in the spread rule's (bounded R, S).
     def rebalanced(cur):
         if _spread(cur[1], cur[2]) < 1e2:
             return None

@@ -99,7 +99,7 @@ def _hinf_continuous(a, b, c, d, rtol: float, sig: Any = None) -> tuple[float, f
     For a discrete system mapped by the bilinear transform, the caller passes the
     evaluation of the *original* discrete realisation at ``z = (1 + j w)/(1 - j w)``:
     the mapped realisation only locates the crossing frequencies, and near z = 1 it
-    can be too ill-conditioned to give values (measured: 7.03 for a true 0.31).
+    can be too ill-conditioned to give values (``A + I`` nearly singular).
     """
     if sig is None:
         def sig(w: float) -> float:
@@ -119,9 +119,9 @@ def _hinf_continuous(a, b, c, d, rtol: float, sig: Any = None) -> tuple[float, f
         if v > best:
             best, wbest = v, w
     # safeguard: a logarithmic grid over the poles' frequency range, its largest values
-    # re-evaluated exactly. The Hamiltonian of a stiff closed loop (measured: a high-gain
-    # controller with a pole at -2.6e8) can push the crossing eigenvalues off the axis,
-    # and the level iteration then stops at the initial bound (1.376 for a true 1.441)
+    # re-evaluated exactly. The Hamiltonian of a stiff closed loop (a high-gain controller
+    # pole far outside the plant's band) can push the crossing eigenvalues off the axis,
+    # and the level iteration would then stop at the initial bound
     gw, ratio = _grid_peaks(a, b, c, d, poles)
     for w in gw:
         v = sig(w)
@@ -237,8 +237,7 @@ def _balance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, .
     A badly scaled realisation -- e.g. a closed loop holding a controller's copy
     of the plant, with states spanning 1e-6..1e3 -- can make ``A + I`` numerically
     singular although no eigenvalue is near -1; the bilinear map then returns
-    garbage (measured: 234.7 for a loop whose norm is 3.04). Balancing first
-    removes that; the transfer function is unchanged.
+    garbage. Balancing first removes that; the transfer function is unchanged.
     """
     if a.shape[0] == 0:
         return a, b, c

@@ -68,7 +68,7 @@ class SynthesisOptions:
         The lower bound an LMI strategy justifies is its elimination optimum times
         ``1 - lmi_bound_rtol``: the SDP solver's optimum carries its stopping tolerances
         (relative gap 1e-8 on the scaled problem) and the strictness margin of the
-        inequalities, which measured up to about 1e-5 relative against certified optima.
+        inequalities, up to about 1e-5 relative on plants whose (R, S) spread 1e4.
     max_pole_ratio : float
         Largest closed-loop to plant pole-modulus ratio a continuous certificate accepts:
         the loop's norm is evaluated with relative rounding ~ 1e-16 times that ratio.

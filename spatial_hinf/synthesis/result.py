@@ -42,6 +42,11 @@ class Certificate:
         Why no closed loop could be formed (ill-posed interconnection), else empty.
     max_pole_ratio : float
         The stiffness limit this certificate was judged with.
+
+    References
+    ----------
+    N. A. Bruinsma and M. Steinbuch, Systems & Control Letters 14 (1990) 287-293 (the
+    independent norm); the certificate view of results as in cvxpy's solver tests.
     """
 
     spectral_bound: float

@@ -304,8 +304,7 @@ def discrete_controller(pt: Partition, g: float):
     stable; e.g. ``y = w``): the full-control Riccati solution is exactly zero and its
     gains are closed-form (:func:`_df_gains`). Solving that DARE numerically returns
     rounding noise of both signs around zero, which the definiteness test cannot tell
-    from an indefinite solution (measured on the paper-weight feedforward plant: every
-    level rejected).
+    from an indefinite solution.
     """
     m1, m2, p1, p2 = pt.dims
     a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2

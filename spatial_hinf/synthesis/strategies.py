@@ -151,6 +151,15 @@ def _riccati_regular(pt: Partition, opts: SynthesisOptions, tol: float):
             res.levels, names)
 
 
+def _riccati_image(pt: Partition, opts: SynthesisOptions, tol: float):
+    """The discrete search on the Tustin image of a singular continuous plant. The image is
+    regular (``D12 = P12(tw)``) but keeps ``P12``'s zero at ``s = infinity``, now at
+    ``z = -1`` on the unit circle, outside the assumptions of the discrete theorem: its
+    certified controllers are valid, its rejections bound nothing."""
+    k, norm, _, _, levels, names = _riccati_regular(pt, opts, tol)
+    return k, norm, None, "feasible", levels, names
+
+
 def _riccati_regularised(pt: Partition, opts: SynthesisOptions, tol: float):
     """Regularised search, ``eps`` decreased by ``10^-1/2`` while the certified norm
     improves by more than ``tol`` (the regularised optimum falls like O(eps) towards the
@@ -323,7 +332,7 @@ STRATEGIES: tuple[Strategy, ...] = (
              lambda pt, o: not pt.discrete and _regular(pt, o), _riccati_regular,
              "continuous plant, D12/D21 of full rank"),
     Strategy("riccati-tustin", "riccati", "tustin",
-             lambda pt, o: o.domain != "continuous" and _regular(pt, o), _riccati_regular,
+             lambda pt, o: o.domain != "continuous" and _regular(pt, o), _riccati_image,
              "singular continuous plant whose Tustin image is regular"),
     Strategy("riccati-regularised", "riccati", "bilinear-singular", _singular,
              _riccati_regularised,
