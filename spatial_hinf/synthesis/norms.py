@@ -74,8 +74,12 @@ def _grid_peaks(a, b, c, d, poles: np.ndarray, top: int = 6) -> tuple[np.ndarray
     mags = mags[mags > 0]
     if not mags.size or not b.size or not c.size:
         return np.zeros(0), 1.0
-    lo, hi = float(mags.min()) / 10.0, float(mags.max()) * 10.0
-    npts = int(min(800, max(60, 40 * np.log10(hi / lo))))
+    # three decades below the slowest pole: a slow pole nearly cancelled by a zero (a
+    # controller's copy of an integral-action weight) can leave a peak far below it,
+    # where the Hamiltonian's eigenvalues are too small, against its largest, to be told
+    # from the imaginary axis
+    lo, hi = float(mags.min()) / 1e3, float(mags.max()) * 10.0
+    npts = int(min(1000, max(60, 40 * np.log10(hi / lo))))
     w = np.logspace(np.log10(lo), np.log10(hi), npts)
     ratio = float(w[1] / w[0])
     lam, v = np.linalg.eig(a)
