@@ -683,17 +683,65 @@ def _solve_arrow(A: np.ndarray, B: np.ndarray, ng: int, ny: int, nl: int) -> np.
     return np.vstack([xg, xl.reshape(ny * nl, -1)])
 
 
-def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
-                         ftol: float = 1e-7) -> tuple[_State, int, bool, float]:
-    """Bounded Levenberg-Marquardt with Marquardt (diagonal) scaling."""
+# Noise-floor stopping rule of the Levenberg-Marquardt iteration (see _levenberg_marquardt):
+# the remaining Gauss-Newton step must be shorter than this fraction of the statistical
+# uncertainty of the estimate, measured in the metric of J^T W J.
+_STEP_TOL = 0.1
+
+
+def _lm_step(A: np.ndarray, gs: np.ndarray, Z: np.ndarray, lam: float,
+             prob: _Problem) -> tuple[np.ndarray, float]:
+    """Damped step ``(A + lam I + Z Z^T)^{-1} gs`` and its predicted cost decrease.
+
+    The gauge penalty ``Z Z^T`` is applied by the Woodbury identity so that the
+    block-arrow structure of ``A`` (variable projection of the outputs) is kept.
+    """
+    X = _solve_arrow(A + lam * np.eye(A.shape[0]), np.column_stack([gs, Z]), prob.n_glob,
+                     prob.ny, prob.n_loc)
+    step, KZ = X[:, 0], X[:, 1:]
+    if Z.shape[1]:
+        step = step - KZ @ np.linalg.solve(np.eye(Z.shape[1]) + Z.T @ KZ, Z.T @ step)
+    if not np.all(np.isfinite(step)):
+        raise np.linalg.LinAlgError("non-finite step")
+    pred = float(2 * step @ gs - step @ (A @ step) - np.sum((Z.T @ step) ** 2))
+    return step, pred
+
+
+def _levenberg_marquardt(prob: _Problem, st: _State,
+                         max_iter: int) -> tuple[_State, int, bool, float]:
+    """Bounded Levenberg-Marquardt with Marquardt (diagonal) scaling.
+
+    Damping as in Madsen, Nielsen & Tingleff (2004), with the initial
+    ``lambda = 1e-6`` they recommend when the start is believed close to the
+    minimum (here: the LSFD start on CMIF poles); ``lambda`` shrinks by at most a
+    factor 3 per accepted step (Nielsen's rule) and doubles progressively on rejection.
+
+    Stopping rule at the noise floor: with ``p`` identifiable parameters (gauge
+    directions excluded), ``nu = n_residuals - p`` degrees of freedom and the
+    residual variance estimate ``sigma^2 = cost / nu``, the estimate's error ``e``
+    has ``E[e^T J^T W J e] = p sigma^2``. The iteration has converged when the
+    Gauss-Newton step from the current point (whose length in that metric is its
+    predicted cost decrease) is shorter than ``_STEP_TOL`` times that statistical
+    error, ``pred <= _STEP_TOL^2 p cost / nu``: further steps would move the
+    parameters by a small fraction of their standard deviation. For noise-free
+    data ``cost`` is the model error itself and the rule asks for a relative cost
+    decrease below ``_STEP_TOL^2 p / nu``, i.e. the rounding floor. A step that
+    no damping can make decrease the cost also ends the iteration (a local
+    minimum).
+
+    References
+    ----------
+    K. Madsen, H. B. Nielsen, O. Tingleff, "Methods for non-linear least squares
+    problems", 2nd ed., IMM, DTU, 2004, sec. 3.2.
+    """
     st = st.copy()
     _balance(st)
     x = prob.pack(st)
     JTJ, g, cost = prob.normal_equations(st)
-    lam_lm, nu_lm = 1e-3, 2.0
+    lam_lm, nu_lm = 1e-6, 2.0
     converged = False
     it = 0
-    small = 0
+    n_res = 2 * prob.H.size
     while it < max_iter:
         it += 1
         d = np.sqrt(np.maximum(np.diag(JTJ), 1e-30 * max(np.diag(JTJ).max(), 1e-300)))
@@ -703,18 +751,16 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
         # suppress steps along the scale ambiguities (g @ Z = 0 for modal damping) with a
         # penalty 1e3 Z Z^T, applied by the Woodbury identity to keep the arrow structure
         Z *= np.sqrt(1e3) / np.maximum(np.linalg.norm(Z, axis=0), 1e-300)
+        p_eff = prob.n_par - Z.shape[1]
+        floor = _STEP_TOL ** 2 * p_eff * cost / max(n_res - p_eff, 1)
         accepted = False
-        for _ in range(30):
+        for k in range(30):
             try:
-                Ad = A + lam_lm * np.eye(A.shape[0])
-                X = _solve_arrow(Ad, np.column_stack([gs, Z]), prob.n_glob, prob.ny,
-                                 prob.n_loc)
-                step, KZ = X[:, 0], X[:, 1:]
-                if Z.shape[1]:
-                    step = step - KZ @ np.linalg.solve(np.eye(Z.shape[1]) + Z.T @ KZ,
-                                                       Z.T @ step)
-                if not np.all(np.isfinite(step)):
-                    raise np.linalg.LinAlgError("non-finite step")
+                step, pred = _lm_step(A, gs, Z, lam_lm, prob)
+                if k == 0 and pred <= floor:
+                    # the damped step underestimates the Gauss-Newton step: check that one
+                    _, pred_gn = _lm_step(A, gs, Z, 0.0, prob)
+                    converged = pred_gn <= floor
             except np.linalg.LinAlgError:
                 lam_lm *= nu_lm
                 nu_lm *= 2
@@ -730,13 +776,14 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
             elif ok:
                 ok = np.all(np.diag(trial.Dm) >= 0)
             c_new = prob.cost(trial) if ok else np.inf
-            pred = float(2 * step @ gs - step @ (A @ step) - np.sum((Z.T @ step) ** 2))
             rho = (cost - c_new) / pred if pred > 0 else -1.0
             if ok and c_new < cost:
                 accepted = True
                 lam_lm *= max(1 / 3, 1 - (2 * rho - 1) ** 3) if rho > 0 else 1.0
                 nu_lm = 2.0
                 break
+            if converged:
+                break   # at the noise floor already: the negligible step need not be taken
             lam_lm *= nu_lm
             nu_lm *= 2
         if not accepted:
@@ -745,11 +792,11 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
         rel = (cost - c_new) / max(cost, 1e-300)
         st = trial
         x = prob.pack(st)
-        JTJ, g, cost = prob.normal_equations(st)
-        small = small + 1 if rel < ftol else 0
-        if small >= 2 or rel < 1e-14:
+        if converged or rel < 1e-14:
+            cost = c_new
             converged = True
             break
+        JTJ, g, cost = prob.normal_equations(st)
     return st, it, converged, cost
 
 
