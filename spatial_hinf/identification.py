@@ -361,6 +361,59 @@ class _Problem:
                           np.ones((self.w.size, 1), complex), gu,
                           -2 * pm[None, :, 0] * gu ** 2, -1j * w * gu ** 2])
 
+    def real_basis(self, lam: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Real-rational basis ``Br`` and the map ``T`` with ``B = Br T`` (``T`` complex).
+
+        The model and every derivative with respect to a real parameter are real-rational
+        functions of ``s`` (``F(conj s) = conj F(s)``), so their pole-basis coefficients
+        on ``lam_r`` and ``conj(lam_r)`` are conjugate. Pairing each pole ``x`` with a
+        partner ``y`` that makes ``q = 1/((s - x)(s - y))`` real-rational (its conjugate,
+        or another real pole), ``1/(s - x) = (s - y) q`` and
+        ``1/(s - x)^2 = q + y (y - x) q^2 + (x - y) s q^2`` (using
+        ``s^2 q^2 = q + (x + y) s q^2 - x y q^2``): the four functions
+        ``q, s q, q^2, s q^2`` span the pair's space and carry *real* coefficients. With
+        real coefficients ``c`` the Gauss-Newton matrix is ``c^T Re(Br^H W Br) c``: only
+        the real part of the moment matrices is needed (one real product instead of two).
+        For modal damping each pair is one mode with the model term ``l r^T q`` and the
+        derivatives ``-2 omega l r^T q^2`` and ``-l r^T s q^2``: the coefficient of
+        ``s q`` vanishes identically and that function is left out (3 functions per mode).
+        """
+        n2 = lam.size
+        used = np.zeros(n2, bool)
+        pairs = []
+        for r in np.argsort(-lam.imag):      # poles with positive imaginary part first
+            if used[r]:
+                continue
+            used[r] = True
+            cand = np.flatnonzero(~used)
+            if lam[r].imag > 0:
+                b = cand[np.argmin(np.abs(lam[cand] - lam[r].conj()))]
+            else:                            # real poles pair among themselves
+                b = cand[np.argmin(np.abs(lam[cand].imag) + np.abs(lam[cand] - lam[r]))]
+            used[b] = True
+            pairs.append((r, b))
+        keep = (0, 2, 3) if not self.viscous else (0, 1, 2, 3)
+        nk = len(keep)
+        nb = nk * len(pairs) + B.shape[1] - 2 * n2
+        T = np.zeros((nb, B.shape[1]), complex)
+        s = self.s
+        cols = []
+        for j, (a, b) in enumerate(pairs):
+            q = 1.0 / ((s - lam[a]) * (s - lam[b]))
+            fun = (q, s * q, q * q, s * q * q)
+            for x, y in ((a, b), (b, a)):
+                full = np.zeros((4, 2), complex)
+                full[0, 0], full[1, 0] = -lam[y], 1.0                      # 1/(s - x)
+                full[0, 1] = 1.0                                            # 1/(s - x)^2
+                full[2, 1], full[3, 1] = lam[y] * (lam[y] - lam[x]), lam[x] - lam[y]
+                T[nk * j:nk * (j + 1), x] = full[keep, 0]
+                T[nk * j:nk * (j + 1), n2 + x] = full[keep, 1]
+            cols.extend(fun[k] for k in keep)
+        rest = np.arange(2 * n2, B.shape[1])
+        T[nk * len(pairs) + np.arange(rest.size), rest] = 1.0
+        Br = np.column_stack(cols + [B[:, rest]]) if cols else B[:, rest].copy()
+        return Br, T
+
     def model_coef(self, st: _State, lam, V, a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Model coefficients ``C[o, u, p]`` on the basis, ``P = L V / a``, ``Q = R^T V / a``."""
         n2 = lam.size
@@ -377,8 +430,17 @@ class _Problem:
     def predict(self, st: _State) -> np.ndarray:
         lam, V, a = self.poles(st)
         C, _, _ = self.model_coef(st, lam, V, a)
-        B = self.basis(lam, st.pm)
-        return (B @ C.reshape(-1, C.shape[2]).T).reshape(-1, self.ny, self.nu)
+        Br, T = self.real_basis(lam, self.basis(lam, st.pm))
+        return self.evaluate(Br, T, C)
+
+    def evaluate(self, Br: np.ndarray, T: np.ndarray, C: np.ndarray) -> np.ndarray:
+        """FRF ``(n_freq, ny, nu)`` of pole-basis coefficients ``C`` via the real basis.
+
+        The real coefficients ``Re(C T^T)`` make the product two real matrix products
+        (instead of a complex one on the larger pole basis).
+        """
+        Cr = np.real(C.reshape(-1, C.shape[2]) @ T.T).T
+        return (Br.real @ Cr + 1j * (Br.imag @ Cr)).reshape(-1, self.ny, self.nu)
 
     def cost(self, st: _State) -> float:
         r = self.H - self.predict(st)
@@ -394,21 +456,12 @@ class _Problem:
         B = self.basis(lam, st.pm)
         npb = B.shape[1]
         rig, con = 2 * n2, 2 * n2 + 1
-        Hm = (B @ C.reshape(-1, npb).T).reshape(-1, ny, nu)
+        Br, T = self.real_basis(lam, B)
+        nb = Br.shape[1]
+        Hm = self.evaluate(Br, T, C)
         r = self.H - Hm
         Wr = self.W2 * r
         cost = float(np.sum(self.W2 * (r.real ** 2 + r.imag ** 2)))
-        # moments M[c, p, q] = sum_k W2[k, c] conj(B_p) B_q ; N[c, p] = sum_k conj(B_p) W2 r
-        iu = np.triu_indices(npb)
-        BB = (B.conj()[:, iu[0]] * B[:, iu[1]])
-        W2c = self.W2.reshape(self.W2.shape[0], -1)
-        Mt = W2c.T @ BB.real + 1j * (W2c.T @ BB.imag)
-        M = np.zeros((ny * nu, npb, npb), complex)
-        M[:, iu[0], iu[1]] = Mt
-        M[:, iu[1], iu[0]] = Mt.conj()
-        M = M.reshape(ny, nu, npb, npb)
-        N = (B.conj().T @ Wr.reshape(Wr.shape[0], -1)).T.reshape(ny, nu, npb)
-
         # ---- global Jacobian coefficients Cg[a, o, u, p]
         E = lam[:, None] - lam[None, :]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -452,6 +505,17 @@ class _Problem:
             c[1, :, :, 2 * n2 + 2 + 2 * npm + k] = st.Au[k]
             blocks.append(c)
         Cg = np.concatenate(blocks, axis=0)
+        # ---- real-rational basis (see real_basis): real coefficients and moments
+        # moments M[c, p, q] = Re sum_k W2[k, c] conj(Br_p) Br_q ; N[c, p] = Re sum conj(Br_p) W2 r
+        iu = np.triu_indices(nb)
+        BB = Br.real[:, iu[0]] * Br.real[:, iu[1]] + Br.imag[:, iu[0]] * Br.imag[:, iu[1]]
+        Mt = self.W2.reshape(self.W2.shape[0], -1).T @ BB
+        M = np.zeros((ny * nu, nb, nb))
+        M[:, iu[0], iu[1]] = Mt
+        M[:, iu[1], iu[0]] = Mt
+        M = M.reshape(ny, nu, nb, nb)
+        Wr = Wr.reshape(Wr.shape[0], -1)
+        N = (Br.real.T @ Wr.real + Br.imag.T @ Wr.imag).T.reshape(ny, nu, nb)
         # ---- local (per-output) coefficients Cl[j, u, p], identical for every output
         cl = [np.zeros((nf, nu, npb), complex)]
         if nf:
@@ -468,7 +532,7 @@ class _Problem:
             c = np.zeros((nu, nu, npb), complex)
             c[np.arange(nu), np.arange(nu), 2 * n2 + 2 + k] = 1.0
             cl.append(c)
-        Cl = np.concatenate(cl, axis=0)
+        Cl = np.real(np.concatenate(cl, axis=0) @ T.T)
 
         ng, nl = self.n_glob, self.n_loc
         JTJ = np.zeros((self.n_par, self.n_par))
@@ -476,29 +540,26 @@ class _Problem:
         # global-global and global-local, exploiting that an R[m, u] parameter only acts
         # on input u: per input, only the pole, pseudo-mode and that input's R rows are
         # active (small per-channel GEMMs, below BLAS threading thresholds)
-        Cg4 = Cg.reshape(ng, ny, nu, npb)
+        Cg4 = Cg.reshape(ng, ny, nu, Cg.shape[-1])
         n_pole = nf + len(self.dpairs)
         r0 = n_pole
         GL = np.zeros((ng, ny, nl))
         for u in range(nu):
             act = np.concatenate([np.arange(n_pole), r0 + np.arange(nr + nf) * nu + u,
                                   np.arange(r0 + (nr + nf) * nu, ng)])
-            Cu = np.ascontiguousarray(Cg4[act][:, :, u, :].transpose(1, 0, 2))  # (o, a, p)
-            Cuc = Cu.conj()
-            Tu = np.empty_like(Cu)
-            for o in range(ny):
-                np.matmul(Cuc[o], M[o, u], out=Tu[o])
-            JTJ[np.ix_(act, act)] += np.real(Tu.transpose(1, 0, 2).reshape(act.size, -1)
-                                             @ Cu.transpose(0, 2, 1).reshape(-1, act.size))
-            g[act] += np.real(Cuc.transpose(1, 0, 2).reshape(act.size, -1)
-                              @ N[:, u, :].reshape(-1))
-            GL[act] += np.real(np.einsum("oaq,jq->aoj", Tu, Cl[:, u, :]))
+            # the active coefficients of input u, mapped to the real basis: (o, a, p)
+            Cu = np.ascontiguousarray(np.real(Cg4[act][:, :, u, :] @ T.T).transpose(1, 0, 2))
+            Tu = np.matmul(Cu, M[:, u])                                       # (o, a, q)
+            JTJ[np.ix_(act, act)] += (Tu.transpose(1, 0, 2).reshape(act.size, -1)
+                                      @ Cu.transpose(0, 2, 1).reshape(-1, act.size))
+            g[act] += Cu.transpose(1, 0, 2).reshape(act.size, -1) @ N[:, u, :].reshape(-1)
+            GL[act] += np.einsum("oaq,jq->aoj", Tu, Cl[:, u, :])
         JTJ[:ng, ng:] = GL.reshape(ng, ny * nl)
         JTJ[ng:, :ng] = JTJ[:ng, ng:].T
         # local-local (block diagonal)
-        U = np.einsum("jup,oupq->oujq", Cl.conj(), M, optimize=True)
-        LL = np.real(np.einsum("oujq,iuq->oji", U, Cl, optimize=True))
-        gl = np.real(np.einsum("jup,oup->oj", Cl.conj(), N, optimize=True))
+        U = np.einsum("jup,oupq->oujq", Cl, M, optimize=True)
+        LL = np.einsum("oujq,iuq->oji", U, Cl, optimize=True)
+        gl = np.einsum("jup,oup->oj", Cl, N, optimize=True)
         for o in range(ny):
             sl = slice(ng + o * nl, ng + (o + 1) * nl)
             JTJ[sl, sl] = LL[o]
@@ -1039,14 +1100,19 @@ def _finish(prob: _Problem, st: _State, frf: FrequencyResponse, iters: int, conv
     # per-mode table: remove one mode's term
     rows = []
     terms = []
+    w = prob.w
     for i in range(nr + nf):
-        s2 = st.copy()
-        if i < nr:
-            s2.R[i] = 0.0
-        else:
+        if i < nr:      # a rigid mode's term is rank one: -l r^T / omega^2
+            Hi = (-1.0 / w ** 2)[:, None, None] * np.outer(st.Lr[:, i], st.R[i])[None]
+        elif not prob.viscous:  # modal damping: l r^T / (omega_i^2 - omega^2 + j omega d_i)
+            j = i - nr
+            gi = 1.0 / (st.wf[j] ** 2 - w ** 2 + 1j * w * st.Dm[j, j])
+            Hi = gi[:, None, None] * np.outer(st.Lf[:, j], st.R[i])[None]
+        else:           # coupled damping: the mode also shapes the others' response
+            s2 = st.copy()
             s2.R[i] = 0.0
             s2.Lf[:, i - nr] = 0.0
-        Hi = Hfit - prob.predict(s2)
+            Hi = Hfit - prob.predict(s2)
         terms.append(Hi)
     en = np.array([float(np.sum(W2 * np.abs(t) ** 2)) for t in terms])
     en_share = en / en.sum() if en.sum() > 0 else en
