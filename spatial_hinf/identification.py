@@ -439,16 +439,27 @@ class _Problem:
         The real coefficients ``Re(C T^T)`` make the product two real matrix products
         (instead of a complex one on the larger pole basis).
         """
-        Cr = np.real(C.reshape(-1, C.shape[2]) @ T.T).T
-        return (Br.real @ Cr + 1j * (Br.imag @ Cr)).reshape(-1, self.ny, self.nu)
+        Cr = np.ascontiguousarray(np.real(C.reshape(-1, C.shape[2]) @ T.T).T)
+        out = np.empty((Br.shape[0], Cr.shape[1]), complex)
+        out.real = np.ascontiguousarray(Br.real) @ Cr
+        out.imag = np.ascontiguousarray(Br.imag) @ Cr
+        return out.reshape(-1, self.ny, self.nu)
+
+    def residual(self, st: _State) -> tuple[np.ndarray, float]:
+        """Residual ``H - H_fit`` and the weighted cost ``sum W2 |r|^2``."""
+        r = self.H - self.predict(st)
+        return r, float(np.sum(self.W2 * (r.real ** 2 + r.imag ** 2)))
 
     def cost(self, st: _State) -> float:
-        r = self.H - self.predict(st)
-        return float(np.sum(self.W2 * (r.real ** 2 + r.imag ** 2)))
+        return self.residual(st)[1]
 
     # -- Gauss-Newton system
-    def normal_equations(self, st: _State) -> tuple[np.ndarray, np.ndarray, float]:
-        """``(J^T W J, J^T W r, cost)`` assembled from moment matrices."""
+    def normal_equations(self, st: _State, r: np.ndarray | None = None
+                         ) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(J^T W J, J^T W r, cost)`` assembled from moment matrices.
+
+        ``r``: the residual at ``st`` if already known (from :meth:`residual`).
+        """
         nf, nr, nu, ny = self.nf, self.nr, self.nu, self.ny
         lam, V, a = self.poles(st)
         n2 = lam.size
@@ -458,8 +469,8 @@ class _Problem:
         rig, con = 2 * n2, 2 * n2 + 1
         Br, T = self.real_basis(lam, B)
         nb = Br.shape[1]
-        Hm = self.evaluate(Br, T, C)
-        r = self.H - Hm
+        if r is None:
+            r = self.H - self.evaluate(Br, T, C)
         Wr = self.W2 * r
         cost = float(np.sum(self.W2 * (r.real ** 2 + r.imag ** 2)))
         # ---- global Jacobian coefficients Cg[a, o, u, p]
@@ -488,34 +499,36 @@ class _Problem:
                     cg[..., :n2] = -S
                     cg[..., n2:2 * n2] = -X
                 blocks.append(cg)
-        # R rows: rigid then flexible
-        cR = np.zeros(((nr + nf) * nu, ny, nu, npb), complex)
-        for m in range(nr + nf):
-            for u in range(nu):
-                k = m * nu + u
-                if m < nr:
-                    cR[k, :, u, rig] = st.Lr[:, m]
-                else:
-                    cR[k, :, u, :n2] = P * V[m - nr][None, :]
-        blocks.append(cR)
+        # pole (and pseudo-mode) coefficients Cp[a, o, u, p] on the real basis
         npm = self.n_pm
         for k in range(npm if self.free_pm else 0):
             c = np.zeros((2, ny, nu, npb), complex)
             c[0, :, :, 2 * n2 + 2 + npm + k] = st.Au[k]
             c[1, :, :, 2 * n2 + 2 + 2 * npm + k] = st.Au[k]
             blocks.append(c)
-        Cg = np.concatenate(blocks, axis=0)
+        n_pole = nf + len(self.dpairs)
+        Cp = (np.real(np.concatenate(blocks, axis=0) @ T.T) if blocks
+              else np.zeros((0, ny, nu, nb)))
+        # R rows (rigid then flexible): R[m, u] acts on input u only, with coefficients
+        # cR[m, o, p] that are the same for every input
+        cR = np.zeros((nr + nf, ny, npb), complex)
+        cR[:nr, :, rig] = st.Lr.T
+        if nf:
+            cR[nr:, :, :n2] = P[None, :, :] * V[:, None, :]
+        cR = np.real(cR @ T.T)
         # ---- real-rational basis (see real_basis): real coefficients and moments
         # moments M[c, p, q] = Re sum_k W2[k, c] conj(Br_p) Br_q ; N[c, p] = Re sum conj(Br_p) W2 r
         iu = np.triu_indices(nb)
-        BB = Br.real[:, iu[0]] * Br.real[:, iu[1]] + Br.imag[:, iu[0]] * Br.imag[:, iu[1]]
+        Bre, Bim = np.ascontiguousarray(Br.real), np.ascontiguousarray(Br.imag)
+        BB = Bre[:, iu[0]] * Bre[:, iu[1]]
+        BB += Bim[:, iu[0]] * Bim[:, iu[1]]
         Mt = self.W2.reshape(self.W2.shape[0], -1).T @ BB
         M = np.zeros((ny * nu, nb, nb))
         M[:, iu[0], iu[1]] = Mt
         M[:, iu[1], iu[0]] = Mt
         M = M.reshape(ny, nu, nb, nb)
         Wr = Wr.reshape(Wr.shape[0], -1)
-        N = (Br.real.T @ Wr.real + Br.imag.T @ Wr.imag).T.reshape(ny, nu, nb)
+        N = (Bre.T @ Wr.real + Bim.T @ Wr.imag).T.reshape(ny, nu, nb)
         # ---- local (per-output) coefficients Cl[j, u, p], identical for every output
         cl = [np.zeros((nf, nu, npb), complex)]
         if nf:
@@ -540,15 +553,14 @@ class _Problem:
         # global-global and global-local, exploiting that an R[m, u] parameter only acts
         # on input u: per input, only the pole, pseudo-mode and that input's R rows are
         # active (small per-channel GEMMs, below BLAS threading thresholds)
-        Cg4 = Cg.reshape(ng, ny, nu, Cg.shape[-1])
-        n_pole = nf + len(self.dpairs)
         r0 = n_pole
         GL = np.zeros((ng, ny, nl))
         for u in range(nu):
             act = np.concatenate([np.arange(n_pole), r0 + np.arange(nr + nf) * nu + u,
                                   np.arange(r0 + (nr + nf) * nu, ng)])
-            # the active coefficients of input u, mapped to the real basis: (o, a, p)
-            Cu = np.ascontiguousarray(np.real(Cg4[act][:, :, u, :] @ T.T).transpose(1, 0, 2))
+            # the active coefficients of input u (same order as act): (o, a, p)
+            Cu = np.concatenate([Cp[:n_pole, :, u], cR, Cp[n_pole:, :, u]])
+            Cu = np.ascontiguousarray(Cu.transpose(1, 0, 2))
             Tu = np.matmul(Cu, M[:, u])                                       # (o, a, q)
             JTJ[np.ix_(act, act)] += (Tu.transpose(1, 0, 2).reshape(act.size, -1)
                                       @ Cu.transpose(0, 2, 1).reshape(-1, act.size))
@@ -836,7 +848,7 @@ def _levenberg_marquardt(prob: _Problem, st: _State,
                 ok = np.linalg.eigvalsh(trial.Dm).min() >= 0
             elif ok:
                 ok = np.all(np.diag(trial.Dm) >= 0)
-            c_new = prob.cost(trial) if ok else np.inf
+            r_new, c_new = prob.residual(trial) if ok else (None, np.inf)
             rho = (cost - c_new) / pred if pred > 0 else -1.0
             if ok and c_new < cost:
                 accepted = True
@@ -857,7 +869,7 @@ def _levenberg_marquardt(prob: _Problem, st: _State,
             cost = c_new
             converged = True
             break
-        JTJ, g, cost = prob.normal_equations(st)
+        JTJ, g, cost = prob.normal_equations(st, r_new)
     return st, it, converged, cost
 
 
@@ -1031,6 +1043,46 @@ def fit_modal(
     return _finish(prob, st, frf, iters, conv, cost, ctr, weights, sel, affine)
 
 
+def _mode_energies(prob: _Problem, st: _State, r: np.ndarray,
+                   Hfit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per mode ``i``: ``sum W2 |t_i|^2`` and ``sum W2 |r + t_i|^2`` of its FRF term ``t_i``.
+
+    Rigid modes and modally damped flexible ones contribute rank-one terms
+    ``t_i = g_i(omega) l_i r_i^T`` (``g_i = -1/omega^2`` or
+    ``1/(omega_i^2 - omega^2 + j omega d_i)``), so both sums reduce to weighted
+    products with ``l_i`` and ``r_i`` without forming ``t_i``:
+    ``sum W2 |t_i|^2 = sum_k |g_i|^2 (l_i^2)^T W2_k (r_i^2)`` and
+    ``sum W2 |r + t_i|^2 = sum W2 |r|^2 + 2 Re sum_k g_i l_i^T (W2 conj(r))_k r_i
+    + sum W2 |t_i|^2``. With coupled (viscous) damping a mode also shapes the others'
+    response and its term is the difference of two model evaluations.
+    """
+    nr, nf = prob.nr, prob.nf
+    W2, w = prob.W2, prob.w
+    nk, ny, nu = W2.shape
+    err = float(np.sum(W2 * (r.real ** 2 + r.imag ** 2)))
+    if prob.viscous:
+        en, err_wo = np.zeros(nr + nf), np.zeros(nr + nf)
+        for i in range(nr + nf):
+            s2 = st.copy()
+            s2.R[i] = 0.0
+            if i >= nr:
+                s2.Lf[:, i - nr] = 0.0
+            t = Hfit - prob.predict(s2)
+            en[i] = np.sum(W2 * np.abs(t) ** 2)
+            err_wo[i] = np.sum(W2 * np.abs(r + t) ** 2)
+        return en, err_wo
+    L = np.hstack([st.Lr, st.Lf])                                   # (ny, n_modes)
+    G = np.column_stack([np.repeat((-1.0 / w ** 2)[:, None], nr, axis=1) + 0j,
+                         1.0 / (st.wf[None, :] ** 2 - w[:, None] ** 2
+                                + 1j * w[:, None] * np.diag(st.Dm)[None, :])])
+    Y = (W2.reshape(nk * ny, nu) @ (st.R ** 2).T).reshape(nk, ny, -1)
+    en = np.einsum("ki,koi,oi->i", np.abs(G) ** 2, Y, L ** 2)
+    Wr = (W2 * r.conj()).reshape(nk * ny, nu)
+    X = (Wr @ st.R.T).reshape(nk, ny, -1)
+    cross = np.real(np.einsum("ki,koi,oi->i", G, X, L))
+    return en, err + 2 * cross + en
+
+
 def _normalise(prob: _Problem, st: _State, affine: bool) -> _State:
     st = st.copy()
     nf, nr = prob.nf, prob.nr
@@ -1099,25 +1151,10 @@ def _finish(prob: _Problem, st: _State, frf: FrequencyResponse, iters: int, conv
             noise_ratio = float(np.sqrt(np.mean(np.abs(r[pos]) ** 2 / v[pos])))
     # per-mode table: remove one mode's term
     rows = []
-    terms = []
-    w = prob.w
-    for i in range(nr + nf):
-        if i < nr:      # a rigid mode's term is rank one: -l r^T / omega^2
-            Hi = (-1.0 / w ** 2)[:, None, None] * np.outer(st.Lr[:, i], st.R[i])[None]
-        elif not prob.viscous:  # modal damping: l r^T / (omega_i^2 - omega^2 + j omega d_i)
-            j = i - nr
-            gi = 1.0 / (st.wf[j] ** 2 - w ** 2 + 1j * w * st.Dm[j, j])
-            Hi = gi[:, None, None] * np.outer(st.Lf[:, j], st.R[i])[None]
-        else:           # coupled damping: the mode also shapes the others' response
-            s2 = st.copy()
-            s2.R[i] = 0.0
-            s2.Lf[:, i - nr] = 0.0
-            Hi = Hfit - prob.predict(s2)
-        terms.append(Hi)
-    en = np.array([float(np.sum(W2 * np.abs(t) ** 2)) for t in terms])
+    en, err_wo = _mode_energies(prob, st, r, Hfit)
     en_share = en / en.sum() if en.sum() > 0 else en
-    for i, t in enumerate(terms):
-        e_wo = float(np.sqrt(np.sum(W2 * np.abs(r + t) ** 2) / ref2.sum()))
+    for i in range(nr + nf):
+        e_wo = float(np.sqrt(err_wo[i] / ref2.sum()))
         rig = i < nr
         rows.append(ModeFit(mode=i, kind="rigid" if rig else "flexible",
                             freq_hz=0.0 if rig else float(st.wf[i - nr] / (2 * np.pi)),
