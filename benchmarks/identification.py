@@ -17,7 +17,15 @@ mode; a rank-1 SVD of each mode's 34 x 8 residue gives its output and input
 shapes. fit_modal gets no true values at all.
 
 Printed: per-mode frequency error, damping error and MAC of L_hat columns and R
-rows, rigid-body input rows, FRF noise ratio, iterations, wall and CPU time.
+rows, rigid-body input rows, FRF noise ratio, iterations, wall and CPU time (median
+of the repeats for both tools, measured in the same run).
+
+Large campaign (``--large``, also part of the default run): a bigger stage of the same
+truth model (``WaferStage(lx=0.92, ly=0.72, thickness=0.04)``) measured by an 8 x 8
+sensor grid and 16 actuators on 10 000 lines up to 1.2 x its 6th flexible mode, with
+the noise model of ``WaferStage.measure_frf``; fit_modal's wall time and the peak of
+the memory it allocates (``tracemalloc``, which sees numpy's buffers), with the
+frequency error and MAC against that stage's truth.
 """
 
 from __future__ import annotations
@@ -37,11 +45,13 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
     os.environ.setdefault(_var, _nt)
 
 import time  # noqa: E402
+import tracemalloc  # noqa: E402
 import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from spatial_hinf.identification import fit_modal  # noqa: E402
+from spatial_hinf.modal import FrequencyResponse  # noqa: E402
 from spatial_hinf.wafer_stage import WaferStage  # noqa: E402
 
 
@@ -56,8 +66,7 @@ def run_fit_modal(frf, truth, repeat: int = 1, **kw) -> dict:
         fit = fit_modal(frf, n_flex=6, **kw)
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
-    k = int(np.argmin(walls))
-    wall, cpu = walls[k], cpus[k]
+    wall, cpu = float(np.median(walls)), float(np.median(cpus))
     m = fit.model
     rows = []
     for i in range(3, 9):
@@ -72,27 +81,31 @@ def run_fit_modal(frf, truth, repeat: int = 1, **kw) -> dict:
                 walls=walls)
 
 
-def run_sdypy(frf, truth, pol_order: int) -> dict:
+def run_sdypy(frf, truth, pol_order: int, repeat: int = 1) -> dict:
     try:
         from sdypy import EMA
     except ImportError as exc:
         return dict(error=f"sdypy-EMA not installed ({exc}); pip install sdypy-EMA")
     ny, nu = frf.H.shape[1:]
     data = np.asarray(frf.H).reshape(frf.freq.size, ny * nu).T       # (locations, freq)
+    walls, cpus = [], []
     try:
-        t0, c0 = time.perf_counter(), time.process_time()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            model = EMA.Model(frf=data, freq=np.asarray(frf.freq), lower=float(frf.freq[0]),
-                              upper=float(frf.freq[-1]), pol_order_high=pol_order,
-                              frf_form="receptance")
-            model.get_poles(show_progress=False)
-            model.select_closest_poles(list(truth.freq_hz[3:]))
-            _, A = model.get_constants(method="lsfd", whose_poles="own", upper_r=True,
-                                       lower_r=True)
-        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        for _ in range(repeat):
+            t0, c0 = time.perf_counter(), time.process_time()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                model = EMA.Model(frf=data, freq=np.asarray(frf.freq),
+                                  lower=float(frf.freq[0]), upper=float(frf.freq[-1]),
+                                  pol_order_high=pol_order, frf_form="receptance")
+                model.get_poles(show_progress=False)
+                model.select_closest_poles(list(truth.freq_hz[3:]))
+                _, A = model.get_constants(method="lsfd", whose_poles="own", upper_r=True,
+                                           lower_r=True)
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
     except Exception as exc:  # report, do not hide
         return dict(error=f"sdypy-EMA failed: {type(exc).__name__}: {exc}")
+    wall, cpu = float(np.median(walls)), float(np.median(cpus))
     fn, xi = np.asarray(model.nat_freq), np.asarray(model.nat_xi)
     A = np.asarray(A)[:, : fn.size].reshape(ny, nu, fn.size)
     rows = []
@@ -103,7 +116,51 @@ def run_sdypy(frf, truth, pol_order: int) -> dict:
         rows.append(dict(f=fn[k], df=wn / truth.omega[i] - 1, dz=xi[k] / truth.zeta[i] - 1,
                          macL=mac(U[:, 0], truth.L_hat[:, i]),
                          macR=mac(Vt[0].conj(), truth.R[i])))
-    return dict(rows=rows, wall=wall, cpu=cpu)
+    return dict(rows=rows, wall=wall, cpu=cpu, walls=walls)
+
+
+def large_campaign(n_lines: int = 10_000, noise: float = 0.01, seed: int = 0):
+    """The 64-output x 16-input campaign on a bigger stage of the same truth model."""
+    ws = WaferStage(lx=0.92, ly=0.72, thickness=0.04)
+    gx = np.linspace(0.03, ws.lx - 0.03, 8)
+    gy = np.linspace(0.03, ws.ly - 0.03, 8)
+    s_xy = np.column_stack([a.ravel() for a in np.meshgrid(gx, gy, indexing="ij")])
+    rng = np.random.default_rng(1)
+    a_xy = rng.uniform([0.02, 0.02], [ws.lx - 0.02, ws.ly - 0.02], (16, 2))
+    f = ws.default_freq(n_lines)
+    truth = ws.truth_model(s_xy, a_xy)
+    H = truth.frf(f)
+    # the noise model of WaferStage.measure_frf, on this layout
+    sigma = noise * (np.abs(H) + 0.01 * np.median(np.abs(H), axis=0, keepdims=True))
+    rng = np.random.default_rng(seed)
+    H += sigma * (rng.standard_normal(H.shape) + 1j * rng.standard_normal(H.shape)) / np.sqrt(2)
+    frf = FrequencyResponse(f, H, output_xy=s_xy, input_xy=a_xy, variance=sigma ** 2)
+    return frf, ws.truth_model(s_xy, a_xy, 9)
+
+
+def run_large(n_lines: int = 10_000) -> str:
+    frf, truth = large_campaign(n_lines)
+    ny, nu = frf.H.shape[1:]
+    tracemalloc.start()
+    t0, c0 = time.perf_counter(), time.process_time()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = fit_modal(frf, n_flex=6)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    m = fit.model
+    df = np.abs(m.omega[3:] / truth.omega[3:] - 1).max()
+    dz = np.abs(m.zeta[3:] / truth.zeta[3:] - 1).max()
+    macs = [min(mac(m.L_hat[:, i], truth.L_hat[:, i]), mac(m.R[i], truth.R[i]))
+            for i in range(3, 9)]
+    warn = "; ".join(str(w.message)[:60] for w in caught) or "none"
+    return (f"large campaign: {nu} inputs x {ny} outputs x {frf.freq.size} lines "
+            f"({frf.freq[0]:.0f}..{frf.freq[-1]:.0f} Hz): fit_modal wall {wall:.2f} s, "
+            f"CPU {cpu:.2f} s, peak memory {peak / 2 ** 30:.3f} GiB (tracemalloc, fit only); "
+            f"max |df| {100 * df:.5f} %, max |dzeta| {100 * dz:.3f} %, min MAC {min(macs):.6f}, "
+            f"noise ratio {fit.noise_ratio:.3f}, {fit.iterations} LM iterations, "
+            f"converged {fit.converged}, warnings: {warn}")
 
 
 def _fmt(v, spec):
@@ -142,7 +199,7 @@ def table(results: dict, truth) -> str:
                      f"{r['it']} LM iterations, converged {r['conv']}")
         rep = ""
         if len(r.get("walls", [])) > 1:
-            rep = f" (best of {len(r['walls'])}: " + ", ".join(
+            rep = f" (median of {len(r['walls'])}: " + ", ".join(
                 f"{w:.2f}" for w in r["walls"]) + " s)"
         lines.append(f"{n}: wall {r['wall']:.2f} s{rep}, CPU {r['cpu']:.2f} s{extra}")
     return "\n".join(lines)
@@ -153,11 +210,15 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fit_modal (modal damping) only")
     ap.add_argument("--pol-order", type=int, default=40, help="sdypy-EMA LSCF order")
     ap.add_argument("--threads", default="1", help="BLAS threads (default 1, see top)")
-    ap.add_argument("--repeat", type=int, default=3, help="timing repeats (best is shown)")
+    ap.add_argument("--repeat", type=int, default=3, help="timing repeats (median is shown)")
+    ap.add_argument("--large", action="store_true", help="the large campaign only")
     args = ap.parse_args()
     load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
     print(f"cpus: {os.cpu_count()}, load average: {load}, "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
+    if args.large:
+        print(run_large())
+        return
     ws = WaferStage()
     frf = ws.measure_frf(noise=0.01, seed=0)
     truth = ws.model(6)
@@ -167,7 +228,7 @@ def main() -> None:
     results = {"fit_modal (no true values)": run_fit_modal(frf, truth, repeat=args.repeat)}
     if not args.quick:
         results[f"sdypy-EMA LSCF+LSFD, true f, p={args.pol_order}"] = run_sdypy(
-            frf, truth, args.pol_order)
+            frf, truth, args.pol_order, repeat=args.repeat)
     print()
     print(table(results, truth))
     if not args.quick:
@@ -180,6 +241,8 @@ def main() -> None:
             dfs = ", ".join(f"{100 * row['df']:+.4f}" for row in r["rows"])
             print(f"  damping={name:8s}: {dfs}; noise ratio {r['noise']:.3f}; "
                   f"wall {r['wall']:.1f} s, CPU {r['cpu']:.1f} s, converged {r['conv']}")
+        print()
+        print(run_large())
 
 
 if __name__ == "__main__":

@@ -736,16 +736,18 @@ def _balance(st: _State) -> None:
             st.R[-st.wf.size + i] /= c
 
 
-def _solve_arrow(A: np.ndarray, B: np.ndarray, ng: int, ny: int, nl: int) -> np.ndarray:
-    """Solve ``A X = B`` for the block-arrow normal matrix (global + per-output blocks).
+def _solve_arrow(A: np.ndarray, B: np.ndarray, ng: int, ny: int, nl: int,
+                 lam: float = 0.0) -> np.ndarray:
+    """Solve ``(A + lam I) X = B`` for the block-arrow normal matrix (global + per-output).
 
     The per-output blocks are eliminated (Schur complement): that is the variable
-    projection of the output-local parameters, at a cost linear in ``n_out``.
+    projection of the output-local parameters, at a cost linear in ``n_out``. Only
+    the blocks of ``A`` are read (no dense copy of ``A + lam I``).
     """
-    Agg = A[:ng, :ng]
+    Agg = A[:ng, :ng] + lam * np.eye(ng)
     Agl = A[:ng, ng:].reshape(ng, ny, nl).transpose(1, 0, 2)          # (o, g, l)
     All = np.stack([A[ng + o * nl:ng + (o + 1) * nl, ng + o * nl:ng + (o + 1) * nl]
-                    for o in range(ny)])                                # (o, l, l)
+                    for o in range(ny)]) + lam * np.eye(nl)            # (o, l, l)
     Bg, Bl = B[:ng], B[ng:].reshape(ny, nl, -1)                         # (g, k), (o, l, k)
     rhs = np.concatenate([Agl.transpose(0, 2, 1), Bl], axis=2)          # (o, l, g + k)
     X = np.linalg.solve(All, rhs)
@@ -769,8 +771,7 @@ def _lm_step(A: np.ndarray, gs: np.ndarray, Z: np.ndarray, lam: float,
     The gauge penalty ``Z Z^T`` is applied by the Woodbury identity so that the
     block-arrow structure of ``A`` (variable projection of the outputs) is kept.
     """
-    X = _solve_arrow(A + lam * np.eye(A.shape[0]), np.column_stack([gs, Z]), prob.n_glob,
-                     prob.ny, prob.n_loc)
+    X = _solve_arrow(A, np.column_stack([gs, Z]), prob.n_glob, prob.ny, prob.n_loc, lam)
     step, KZ = X[:, 0], X[:, 1:]
     if Z.shape[1]:
         step = step - KZ @ np.linalg.solve(np.eye(Z.shape[1]) + Z.T @ KZ, Z.T @ step)
