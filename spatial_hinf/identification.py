@@ -651,6 +651,45 @@ def _find_poles(freq: np.ndarray, H: np.ndarray, nf: int) -> tuple[np.ndarray, n
     return 2 * np.pi * np.asarray(fpk), np.asarray(zeta)
 
 
+def _informative_lines(freq: np.ndarray, wf: np.ndarray, zeta: np.ndarray,
+                       halfwidths: float = 3.0, per_halfwidth: int = 4, decimate: int = 8
+                       ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Lines for the first Levenberg-Marquardt stage and their quadrature weights.
+
+    The frequency and damping of a lightly damped mode are determined by the lines
+    within a few half-power half-bandwidths ``zeta_i omega_i`` of its resonance, where
+    the response changes on that scale; elsewhere the model is smooth in frequency.
+    A sum over lines is approximated by a subset, each kept line weighted by the
+    number of lines it stands for (rectangle rule): within ``halfwidths``
+    half-bandwidths of a start pole the spacing is at most
+    ``zeta_i omega_i / per_halfwidth`` (every line if the grid is coarser), elsewhere
+    every ``decimate``-th line; the band edges are kept. The fit on these lines
+    reaches the neighbourhood of the minimum at a fraction of the cost; the final
+    iterations use every line. Returns ``None`` when the selection would not be much
+    smaller than the band.
+    """
+    n = freq.size
+    f = 2 * np.pi * freq
+    df = float(np.median(np.diff(f))) if n > 1 else 0.0
+    stride = np.full(n, decimate)
+    for w, z in zip(wf, zeta, strict=True):
+        near = np.abs(f - w) <= max(halfwidths * z * w, 3 * df)
+        local = max(1, int(z * w / per_halfwidth / df)) if df > 0 else 1
+        stride[near] = np.minimum(stride[near], local)
+    idx, mult = [], []
+    k = 0
+    while k < n - 1:
+        step = int(min(stride[k], n - 1 - k))
+        idx.append(k)
+        mult.append(step)
+        k += step
+    idx.append(n - 1)       # the top line (the pseudo-modes are constrained above it)
+    mult.append(1)
+    if len(idx) > 0.5 * n:
+        return None
+    return np.asarray(idx), np.asarray(mult, float)
+
+
 def _init_from(init: Any, nf: int) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(init, ModalModel):
         om = np.asarray(init.omega[init.n_rigid:])
@@ -1032,6 +1071,15 @@ def fit_modal(
     wu0 = w_top * (1.05 + 0.1 * np.arange(n_pm))
     pm0 = np.column_stack([wu0, 2 * 0.01 * wu0]).reshape(n_pm, 2)
     st = _lsfd(prob, wf0, z0, Lr0, free_rigid=prob.free_rigid, pm=pm0)
+    coarse = _informative_lines(freq, wf0, z0)
+    if coarse is not None:
+        # approach the minimum on the lines that carry the pole information (and a
+        # quadrature-weighted sample of the rest), then finish on all lines
+        idx, mult = coarse
+        sub = _Problem(freq[idx], H[idx], W2[idx] * mult[:, None, None], nr, nf,
+                       viscous=False, free_rigid=prob.free_rigid, use_res=prob.use_res,
+                       n_pm=n_pm)
+        st = _levenberg_marquardt(sub, st, max_iter)[0]
     st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter)
     if damping == "viscous" and nf:
         prob = _Problem(freq, H, W2, nr, nf, viscous=True, free_rigid=prob.free_rigid,
