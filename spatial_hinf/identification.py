@@ -555,6 +555,7 @@ class _Problem:
         # active (small per-channel GEMMs, below BLAS threading thresholds)
         r0 = n_pole
         GL = np.zeros((ng, ny, nl))
+        LL = np.zeros((ny, nl, nl))
         for u in range(nu):
             act = np.concatenate([np.arange(n_pole), r0 + np.arange(nr + nf) * nu + u,
                                   np.arange(r0 + (nr + nf) * nu, ng)])
@@ -565,12 +566,11 @@ class _Problem:
             JTJ[np.ix_(act, act)] += (Tu.transpose(1, 0, 2).reshape(act.size, -1)
                                       @ Cu.transpose(0, 2, 1).reshape(-1, act.size))
             g[act] += Cu.transpose(1, 0, 2).reshape(act.size, -1) @ N[:, u, :].reshape(-1)
-            GL[act] += np.einsum("oaq,jq->aoj", Tu, Cl[:, u, :])
+            Clu = np.ascontiguousarray(Cl[:, u, :])                            # (j, q)
+            GL[act] += (Tu @ Clu.T).transpose(1, 0, 2)
+            LL += np.matmul(Clu, M[:, u]) @ Clu.T           # local-local, block diagonal
         JTJ[:ng, ng:] = GL.reshape(ng, ny * nl)
         JTJ[ng:, :ng] = JTJ[:ng, ng:].T
-        # local-local (block diagonal)
-        U = np.einsum("jup,oupq->oujq", Cl, M, optimize=True)
-        LL = np.einsum("oujq,iuq->oji", U, Cl, optimize=True)
         gl = np.einsum("jup,oup->oj", Cl, N, optimize=True)
         for o in range(ny):
             sl = slice(ng + o * nl, ng + (o + 1) * nl)
@@ -791,9 +791,10 @@ def _solve_arrow(A: np.ndarray, B: np.ndarray, ng: int, ny: int, nl: int,
     rhs = np.concatenate([Agl.transpose(0, 2, 1), Bl], axis=2)          # (o, l, g + k)
     X = np.linalg.solve(All, rhs)
     Y, Z = X[:, :, :ng], X[:, :, ng:]
-    S = Agg - np.einsum("ogl,olh->gh", Agl, Y)
-    xg = np.linalg.solve(S, Bg - np.einsum("ogl,olk->gk", Agl, Z))
-    xl = Z - np.einsum("olg,gk->olk", Y, xg)
+    Agl2 = A[:ng, ng:]                                                  # (g, o l)
+    S = Agg - Agl2 @ Y.reshape(ny * nl, ng)
+    xg = np.linalg.solve(S, Bg - Agl2 @ Z.reshape(ny * nl, -1))
+    xl = Z - Y @ xg
     return np.vstack([xg, xl.reshape(ny * nl, -1)])
 
 
