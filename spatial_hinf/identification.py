@@ -821,8 +821,8 @@ def _lm_step(A: np.ndarray, gs: np.ndarray, Z: np.ndarray, lam: float,
     return step, pred
 
 
-def _levenberg_marquardt(prob: _Problem, st: _State,
-                         max_iter: int) -> tuple[_State, int, bool, float]:
+def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
+                         step_tol: float = _STEP_TOL) -> tuple[_State, int, bool, float]:
     """Bounded Levenberg-Marquardt with Marquardt (diagonal) scaling.
 
     Damping as in Madsen, Nielsen & Tingleff (2004), with the initial
@@ -835,11 +835,11 @@ def _levenberg_marquardt(prob: _Problem, st: _State,
     residual variance estimate ``sigma^2 = cost / nu``, the estimate's error ``e``
     has ``E[e^T J^T W J e] = p sigma^2``. The iteration has converged when the
     Gauss-Newton step from the current point (whose length in that metric is its
-    predicted cost decrease) is shorter than ``_STEP_TOL`` times that statistical
-    error, ``pred <= _STEP_TOL^2 p cost / nu``: further steps would move the
+    predicted cost decrease) is shorter than ``step_tol`` times that statistical
+    error, ``pred <= step_tol^2 p cost / nu``: further steps would move the
     parameters by a small fraction of their standard deviation. For noise-free
     data ``cost`` is the model error itself and the rule asks for a relative cost
-    decrease below ``_STEP_TOL^2 p / nu``, i.e. the rounding floor. A step that
+    decrease below ``step_tol^2 p / nu``, i.e. the rounding floor. A step that
     no damping can make decrease the cost also ends the iteration (a local
     minimum).
 
@@ -866,7 +866,7 @@ def _levenberg_marquardt(prob: _Problem, st: _State,
         # penalty 1e3 Z Z^T, applied by the Woodbury identity to keep the arrow structure
         Z *= np.sqrt(1e3) / np.maximum(np.linalg.norm(Z, axis=0), 1e-300)
         p_eff = prob.n_par - Z.shape[1]
-        floor = _STEP_TOL ** 2 * p_eff * cost / max(n_res - p_eff, 1)
+        floor = step_tol ** 2 * p_eff * cost / max(n_res - p_eff, 1)
         accepted = False
         for k in range(30):
             try:
@@ -893,7 +893,11 @@ def _levenberg_marquardt(prob: _Problem, st: _State,
             rho = (cost - c_new) / pred if pred > 0 else -1.0
             if ok and c_new < cost:
                 accepted = True
-                lam_lm *= max(1 / 3, 1 - (2 * rho - 1) ** 3) if rho > 0 else 1.0
+                # Nielsen's update, but a tenth (Marquardt's factor) when the quadratic
+                # model predicted well: weakly determined directions (the upper-residual
+                # pseudo-modes) then converge without a damping-limited crawl
+                lam_lm *= (0.1 if rho > 0.5 else max(1 / 3, 1 - (2 * rho - 1) ** 3)) \
+                    if rho > 0 else 1.0
                 nu_lm = 2.0
                 break
             if converged:
@@ -1080,7 +1084,9 @@ def fit_modal(
         sub = _Problem(freq[idx], H[idx], W2[idx] * mult[:, None, None], nr, nf,
                        viscous=False, free_rigid=prob.free_rigid, use_res=prob.use_res,
                        n_pm=n_pm)
-        st = _levenberg_marquardt(sub, st, max_iter)[0]
+        # its minimum lies about one statistical error (step_tol = 1) from the full one:
+        # iterating it more precisely than that would be wasted
+        st = _levenberg_marquardt(sub, st, max_iter, step_tol=1.0)[0]
     st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter)
     if damping == "viscous" and nf:
         prob = _Problem(freq, H, W2, nr, nf, viscous=True, free_rigid=prob.free_rigid,
