@@ -607,7 +607,11 @@ def _find_poles(freq: np.ndarray, H: np.ndarray, nf: int) -> tuple[np.ndarray, n
     peaks closer than 1.5 % in frequency are
     one resonance. The ``nf`` most prominent resonances are kept.
     """
-    sv_all = np.linalg.svd(H, compute_uv=False)
+    # singular values from the eigenvalues of the smaller Gram matrix H^H H or H H^H
+    # (only the largest three are used, far above the squaring's rounding level)
+    G = np.conj(np.swapaxes(H, 1, 2)) @ H if H.shape[2] <= H.shape[1] \
+        else H @ np.conj(np.swapaxes(H, 1, 2))
+    sv_all = np.sqrt(np.maximum(np.linalg.eigvalsh(G)[:, ::-1], 0.0))
     cand = []
     for j in range(min(3, sv_all.shape[1])):
         dbj = 20 * np.log10(np.maximum(sv_all[:, j], 1e-300))
@@ -732,8 +736,11 @@ def _lsfd(prob: _Problem, wf: np.ndarray, zeta: np.ndarray, Lr: np.ndarray,
     B = np.hstack(cols)
     npb = B.shape[1]
     W2c = prob.W2.reshape(w.size, -1)
-    BB = B.conj()[:, :, None] * B[:, None, :]
-    M = np.real(np.tensordot(W2c, BB, axes=(0, 0)))              # (c, p, q)
+    # real parts of the moments only (the residues are real), upper triangle
+    iu = np.triu_indices(npb)
+    BB = B.real[:, iu[0]] * B.real[:, iu[1]] + B.imag[:, iu[0]] * B.imag[:, iu[1]]
+    M = np.zeros((W2c.shape[1], npb, npb))
+    M[:, iu[0], iu[1]] = M[:, iu[1], iu[0]] = W2c.T @ BB         # (c, p, q)
     N = np.real(B.conj().T @ (W2c * prob.H.reshape(w.size, -1))).T
     scale = np.sqrt(np.maximum(np.einsum("cpp->cp", M), 1e-300))
     Ms = M / scale[:, :, None] / scale[:, None, :] + 1e-12 * np.eye(npb)
