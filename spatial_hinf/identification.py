@@ -448,7 +448,7 @@ class _Problem:
     def residual(self, st: _State) -> tuple[np.ndarray, float]:
         """Residual ``H - H_fit`` and the weighted cost ``sum W2 |r|^2``."""
         r = self.H - self.predict(st)
-        return r, float(np.sum(self.W2 * (r.real ** 2 + r.imag ** 2)))
+        return r, _wsum(self.W2, r)
 
     def cost(self, st: _State) -> float:
         return self.residual(st)[1]
@@ -472,7 +472,7 @@ class _Problem:
         if r is None:
             r = self.H - self.evaluate(Br, T, C)
         Wr = self.W2 * r
-        cost = float(np.sum(self.W2 * (r.real ** 2 + r.imag ** 2)))
+        cost = float(np.vdot(r, Wr).real)
         # ---- global Jacobian coefficients Cg[a, o, u, p]
         E = lam[:, None] - lam[None, :]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -580,6 +580,12 @@ class _Problem:
 
 
 # -------------------------------------------------------------------------- helpers
+def _wsum(W2: np.ndarray, r: np.ndarray) -> float:
+    """``sum W2 |r|^2`` in one pass (``r`` viewed as interleaved real and imaginary parts)."""
+    rv = np.ascontiguousarray(r).view(float).reshape(-1, 2)
+    return float(np.ravel(W2) @ np.einsum("ij,ij->i", rv, rv))
+
+
 def _weights(frf: FrequencyResponse, H: np.ndarray, sel: np.ndarray, weights: str) -> np.ndarray:
     if weights == "relative":
         mag = np.abs(H)
@@ -866,7 +872,9 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
     while it < max_iter:
         it += 1
         d = np.sqrt(np.maximum(np.diag(JTJ), 1e-30 * max(np.diag(JTJ).max(), 1e-300)))
-        A = JTJ / d[:, None] / d[None, :]
+        A = JTJ       # scaled in place: A = D^-1 JTJ D^-1 (JTJ is not needed afterwards)
+        A *= (1 / d)[:, None]
+        A *= (1 / d)[None, :]
         gs = g / d
         Z = prob.gauge(st) * d[:, None]
         # suppress steps along the scale ambiguities (g @ Z = 0 for modal damping) with a
@@ -1139,10 +1147,9 @@ def _mode_energies(prob: _Problem, st: _State, r: np.ndarray,
                          1.0 / (st.wf[None, :] ** 2 - w[:, None] ** 2
                                 + 1j * w[:, None] * np.diag(st.Dm)[None, :])])
     Y = (W2.reshape(nk * ny, nu) @ (st.R ** 2).T).reshape(nk, ny, -1)
-    en = np.einsum("ki,koi,oi->i", np.abs(G) ** 2, Y, L ** 2)
-    Wr = (W2 * r.conj()).reshape(nk * ny, nu)
-    X = (Wr @ st.R.T).reshape(nk, ny, -1)
-    cross = np.real(np.einsum("ki,koi,oi->i", G, X, L))
+    en = np.sum(np.abs(G) ** 2 * np.sum(Y * (L ** 2)[None], axis=1), axis=0)
+    X = ((W2 * r).reshape(nk * ny, nu) @ st.R.T.astype(complex)).reshape(nk, ny, -1)
+    cross = np.real(np.sum(G * np.conj(np.einsum("koi,oi->ki", X, L)), axis=0))
     return en, err + 2 * cross + en
 
 
@@ -1202,16 +1209,20 @@ def _finish(prob: _Problem, st: _State, frf: FrequencyResponse, iters: int, conv
     Hfit = prob.predict(st)
     r = prob.H - Hfit
     W2 = prob.W2
-    err2 = W2 * np.abs(r) ** 2
-    ref2 = W2 * np.abs(prob.H) ** 2
+    r2 = r.real ** 2 + r.imag ** 2
+    err2 = W2 * r2
+    ref2 = W2 * (prob.H.real ** 2 + prob.H.imag ** 2)
     error = float(np.sqrt(err2.sum() / ref2.sum()))
     ch_err = np.sqrt(err2.sum(0) / ref2.sum(0))
     noise_ratio = None
     if frf.variance is not None:
-        v = np.asarray(frf.variance)[sel]
+        v = np.asarray(frf.variance)
+        v = v if sel.size == v.shape[0] else v[sel]
         pos = v > 0
-        if np.any(pos):
-            noise_ratio = float(np.sqrt(np.mean(np.abs(r[pos]) ** 2 / v[pos])))
+        if np.all(pos):
+            noise_ratio = float(np.sqrt(np.mean(r2 / v)))
+        elif np.any(pos):
+            noise_ratio = float(np.sqrt(np.mean(r2[pos] / v[pos])))
     # per-mode table: remove one mode's term
     rows = []
     en, err_wo = _mode_energies(prob, st, r, Hfit)
