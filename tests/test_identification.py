@@ -213,6 +213,75 @@ def test_nonconvergence_warns():
     assert not fit.converged and fit.iterations == 1
 
 
+@pytest.fixture(scope="module")
+def band_edge_frf():
+    """24 outputs x 6 inputs of the wafer stage, band up to 2250 Hz (7th mode at 2296 Hz)."""
+    ws = WaferStage()
+    full = ws.measure_frf(freq=np.linspace(1.0, 2250.0, 2400), noise=0.01, seed=3)
+    frf = FrequencyResponse(full.freq, full.H[:, :24, :6], output_xy=full.output_xy[:24],
+                            input_xy=full.input_xy[:6], variance=full.variance[:, :24, :6])
+    return frf, ws.truth_model(frf.output_xy, frf.input_xy, n_modes=9)
+
+
+def test_fit_at_noise_floor_does_not_warn(band_edge_frf):
+    """Issue 17: a fit whose residual is at the noise level (ratio within 10 % of 1) with an
+    unmodelled mode just above the band converges without a warning (measured: 3 iterations
+    on all lines, noise ratio 1.04, frequencies within 7e-6)."""
+    frf, truth = band_edge_frf
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        fit = fit_modal(frf, n_flex=6)
+    assert fit.converged and 0.9 < fit.noise_ratio < 1.1
+    np.testing.assert_allclose(fit.model.omega[3:], truth.omega[3:], rtol=2e-4)
+    for i in range(3, 9):
+        assert mac(fit.model.L_hat[:, i], truth.L_hat[:, i]) >= 0.9995, i
+
+
+def test_too_few_iterations_warn_on_noisy_data(band_edge_frf):
+    """The warning still tells the truth: one iteration does not reach the noise floor."""
+    frf, _ = band_edge_frf
+    with pytest.warns(RuntimeWarning, match="did not converge in 1 iterations"):
+        fit = fit_modal(frf, n_flex=6, max_iter=1)
+    assert not fit.converged and fit.iterations == 1
+
+
+@pytest.mark.parametrize("viscous", [False, True])
+def test_gauss_newton_system_matches_finite_differences(viscous):
+    """``J^T W r`` and ``J^T W J`` assembled on the real-rational moment basis equal those
+    of a central-difference Jacobian of the weighted residual (all parameters)."""
+    from spatial_hinf import identification as ident
+
+    true = _small_model(seed=8, n_flex=3, n_s=5, n_u=2)
+    frf = _frf(true, n_lines=200)
+    rng = np.random.default_rng(0)
+    H = np.asarray(frf.H) * (1 + 0.01 * rng.standard_normal(frf.H.shape))
+    W2 = 1 / np.abs(H) ** 2
+    prob = ident._Problem(np.asarray(frf.freq), H, W2, 3, 3, viscous=viscous,
+                          free_rigid=False, use_res=True, n_pm=1)
+    w, w_top = true.omega[3:], prob.w[-1]
+    Dm = np.diag(2 * true.zeta[3:] * w)
+    if viscous:
+        Dm = Dm + 0.2 * np.sqrt(np.outer(np.diag(Dm), np.diag(Dm))) * (1 - np.eye(3))
+    st = ident._State(w * 1.001, Dm, true.R.copy(), true.L_hat[:, 3:].copy(),
+                      true.L_hat[:, :3].copy(), 1e-3 * rng.standard_normal((5, 2)),
+                      np.array([[1.1 * w_top, 0.02 * w_top]]),
+                      1e3 * rng.standard_normal((1, 5, 2)))
+    JTJ, g, _ = prob.normal_equations(st)
+    x = prob.pack(st)
+
+    def wres(v):
+        r = prob.H - prob.predict(prob.unpack(v, st))
+        return np.concatenate([(np.sqrt(W2) * r).real.ravel(), (np.sqrt(W2) * r).imag.ravel()])
+
+    # relative steps 1e-5: truncation (h^2) and rounding (1/h) errors both near 1e-7
+    h = 1e-5 * np.maximum(np.abs(x), np.abs(x).max() * 1e-6)
+    J = np.column_stack([-(wres(x + hi * e) - wres(x - hi * e)) / (2 * hi)
+                         for hi, e in zip(h, np.eye(x.size), strict=True)])
+    d = np.sqrt(np.diag(J.T @ J))
+    np.testing.assert_allclose(JTJ / np.outer(d, d), (J.T @ J) / np.outer(d, d), atol=5e-6)
+    np.testing.assert_allclose(g / d, (J.T @ wres(x)) / d, atol=5e-6 * np.abs(g / d).max())
+
+
 def test_plot_frf_fit():
     mpl = pytest.importorskip("matplotlib")
     mpl.use("Agg")
