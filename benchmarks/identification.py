@@ -224,7 +224,9 @@ def main() -> None:
     truth = ws.model(6)
     print(f"data: {frf.H.shape[2]} inputs x {frf.H.shape[1]} outputs x {frf.freq.size} lines, "
           f"{frf.freq[0]:.0f}..{frf.freq[-1]:.0f} Hz")
-    fit_modal(frf, n_flex=6, max_iter=2)  # warm-up (imports, BLAS threads); not timed
+    with warnings.catch_warnings():     # warm-up (imports, BLAS threads); not timed, and
+        warnings.simplefilter("ignore")  # stopped early on purpose (no convergence)
+        fit_modal(frf, n_flex=6, max_iter=2)
     results = {"fit_modal (no true values)": run_fit_modal(frf, truth, repeat=args.repeat)}
     if not args.quick:
         results[f"sdypy-EMA LSCF+LSFD, true f, p={args.pol_order}"] = run_sdypy(

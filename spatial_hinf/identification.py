@@ -39,8 +39,12 @@ Algorithm
    ``-1/omega^2`` and ``1`` (plus ``g_u`` and its two derivatives per pseudo-mode).
    Hence the Gauss-Newton matrix ``J^T W J`` is assembled from per-channel
    *moment matrices* of these functions, at a cost of
-   ``O(n_freq n_out n_in (4 n_flex)^2)`` per iteration and without ever forming
-   the ``(2 n_freq n_out n_in) x n_par`` Jacobian. The ``L_hat`` rows and the
+   ``O(n_freq n_out n_in (3 n_flex)^2 / 2)`` per iteration and without ever forming
+   the ``(2 n_freq n_out n_in) x n_par`` Jacobian. Every derivative is a
+   real-rational function of ``s``, so on the real basis ``q, s q, q^2, s q^2`` of
+   each conjugate pole pair (``q = 1/((s - lambda)(s - conj lambda))``; ``s q`` drops
+   out for modal damping) its coefficients are real and only the real parts of the
+   moments are needed. The ``L_hat`` rows and the
    residual rows are local to one output: the normal matrix is block-arrow
    shaped, and eliminating those blocks is exactly the variable projection of
    Golub & Pereyra (1973) in its Gauss-Newton (Kaufman) form -- the outputs enter
@@ -50,6 +54,14 @@ Algorithm
    ambiguity ``l_i r_i^T`` is removed by a penalty on the exact null directions
    (Woodbury update of the Schur solve) and a cost-neutral rebalancing after each
    step; iterations are capped by ``max_iter``.
+3. **Lines that carry information first.** The first Levenberg-Marquardt stage
+   runs on the lines near the start poles (at most a quarter half-bandwidth apart)
+   and every 8th line elsewhere, weighted by the number of lines each stands for;
+   it stops at one statistical error of its own minimum. The second stage iterates
+   on all lines until the remaining Gauss-Newton step is below a tenth of the
+   estimate's statistical error (the noise-floor stopping rule of
+   :func:`_levenberg_marquardt`), so "converged" means the fit has reached the
+   noise floor, and the warning means that it has not.
 
 Weights: ``"relative"`` divides each entry by the measured ``|H|`` (the error is
 a relative error per entry); ``"variance"`` divides by the noise standard
@@ -79,6 +91,10 @@ References
 G. H. Golub and V. Pereyra, "The differentiation of pseudo-inverses and nonlinear
 least squares problems whose variables separate", SIAM J. Numer. Anal. 10(2),
 1973, doi:10.1137/0710036.
+L. Kaufman, "A variable projection method for solving separable nonlinear least
+squares problems", BIT 15, 1975, doi:10.1007/BF01932995.
+K. Madsen, H. B. Nielsen, O. Tingleff, "Methods for non-linear least squares
+problems", 2nd ed., IMM, DTU, 2004 (damping update and its start value).
 P. Guillaume, P. Verboven, S. Vanlanduit, H. Van der Auweraer, B. Peeters,
 "A poly-reference implementation of the least-squares complex frequency-domain
 estimator", IMAC 2003 (the LSCF/LSFD baseline).
@@ -164,9 +180,11 @@ class ModalFit:
         ``sqrt(mean(|H - H_fit|^2 / variance))``: 1 means the residual is at the
         noise level. ``None`` when ``frf.variance`` is not given.
     iterations : int
-        Levenberg-Marquardt iterations (of the last stage).
+        Levenberg-Marquardt iterations of the last stage (on all lines).
     converged : bool
-        Whether the iteration met its tolerance.
+        Whether the iteration stopped at its noise floor: the remaining Gauss-Newton
+        step is below a tenth of the estimate's statistical error (or no step can
+        decrease the cost).
     residual : numpy.ndarray or None, shape (n_out, n_in)
         The real upper-residual matrix ``D_res`` (``None`` if not used).
     upper_modes : numpy.ndarray, shape (n_upper, 2)
@@ -956,7 +974,8 @@ def fit_modal(
     optional upper residual) by structured weighted least squares: start values
     from CMIF peaks and an LSFD fit, then Levenberg-Marquardt on all parameters
     with the output-local ones (``L_hat`` rows, residual rows) eliminated as in
-    variable projection (Golub & Pereyra 1973). See the module docstring for the
+    variable projection (Golub & Pereyra 1973), first on the lines that carry the
+    pole information, then on all lines until the noise floor. See the module docstring for the
     algorithm and the normalisation of the modes.
 
     Parameters
@@ -997,7 +1016,8 @@ def fit_modal(
         Number of pseudo-modes for ``residual="pseudo-mode"`` (default 2). In the
         viscous stage their poles are kept from the modal stage.
     max_iter : int
-        Cap on Levenberg-Marquardt iterations per stage.
+        Cap on Levenberg-Marquardt iterations per stage (line subset, all lines and,
+        for ``damping="viscous"``, the viscous stage).
 
     Returns
     -------
@@ -1013,7 +1033,8 @@ def fit_modal(
     Warns
     -----
     RuntimeWarning
-        If the iteration did not converge (with a hint on what to try).
+        If the iteration did not reach the noise floor within ``max_iter`` iterations
+        (with a hint on what to try).
     """
     if not isinstance(frf, FrequencyResponse):
         raise fail("frf", "a FrequencyResponse", type(frf).__name__)
