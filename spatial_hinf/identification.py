@@ -259,6 +259,47 @@ class _State:
                       self.Lr.copy(), self.Dres.copy(), self.pm.copy(), self.Au.copy())
 
 
+@dataclass
+class _Arrow:
+    """Symmetric block-arrow matrix ``[[G, C], [C^T, blkdiag(L_o)]]`` (internal).
+
+    The Gauss-Newton matrix of the fit: ``G`` couples the global parameters, ``C`` the
+    global with each output's local ones, ``L[o]`` the local parameters of output ``o``
+    (different outputs share no local parameter).
+    """
+
+    G: np.ndarray       # (ng, ng)
+    C: np.ndarray       # (ng, ny * nl)
+    L: np.ndarray       # (ny, nl, nl)
+
+    def diag(self) -> np.ndarray:
+        return np.concatenate([np.diag(self.G), np.einsum("oii->oi", self.L).ravel()])
+
+    def scale(self, s: np.ndarray) -> None:
+        """In place ``A <- S A S`` with ``S = diag(s)``."""
+        ng = self.G.shape[0]
+        sg, sl = s[:ng], s[ng:]
+        self.G *= sg[:, None] * sg[None, :]
+        self.C *= sg[:, None]
+        self.C *= sl[None, :]
+        sl3 = sl.reshape(self.L.shape[:2])
+        self.L *= sl3[:, :, None] * sl3[:, None, :]
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        ng = self.G.shape[0]
+        xg, xl = x[:ng], x[ng:]
+        yl = np.einsum("oij,oj->oi", self.L, xl.reshape(self.L.shape[:2])).ravel()
+        return np.concatenate([self.G @ xg + self.C @ xl, self.C.T @ xg + yl])
+
+    def dense(self) -> np.ndarray:
+        ng, (ny, nl, _) = self.G.shape[0], self.L.shape
+        A = np.zeros((ng + ny * nl, ng + ny * nl))
+        A[:ng, :ng], A[:ng, ng:], A[ng:, :ng] = self.G, self.C, self.C.T
+        for o in range(ny):
+            A[ng + o * nl:ng + (o + 1) * nl, ng + o * nl:ng + (o + 1) * nl] = self.L[o]
+        return A
+
+
 class _Problem:
     """Data, weights and the parameter layout of one fit."""
 
@@ -473,8 +514,11 @@ class _Problem:
 
     # -- Gauss-Newton system
     def normal_equations(self, st: _State, r: np.ndarray | None = None
-                         ) -> tuple[np.ndarray, np.ndarray, float]:
+                         ) -> tuple[_Arrow, np.ndarray, float]:
         """``(J^T W J, J^T W r, cost)`` assembled from moment matrices.
+
+        ``J^T W J`` is returned as its blocks (:class:`_Arrow`): global-global,
+        global-local and the per-output local blocks; the output-output blocks vanish.
 
         ``r``: the residual at ``st`` if already known (from :meth:`residual`).
         """
@@ -566,7 +610,7 @@ class _Problem:
         Cl = np.real(np.concatenate(cl, axis=0) @ T.T)
 
         ng, nl = self.n_glob, self.n_loc
-        JTJ = np.zeros((self.n_par, self.n_par))
+        GG = np.zeros((ng, ng))
         g = np.zeros(self.n_par)
         # global-global and global-local, exploiting that an R[m, u] parameter only acts
         # on input u: per input, only the pole, pseudo-mode and that input's R rows are
@@ -581,20 +625,14 @@ class _Problem:
             Cu = np.concatenate([Cp[:n_pole, :, u], cR, Cp[n_pole:, :, u]])
             Cu = np.ascontiguousarray(Cu.transpose(1, 0, 2))
             Tu = np.matmul(Cu, M[:, u])                                       # (o, a, q)
-            JTJ[np.ix_(act, act)] += (Tu.transpose(1, 0, 2).reshape(act.size, -1)
-                                      @ Cu.transpose(0, 2, 1).reshape(-1, act.size))
+            GG[np.ix_(act, act)] += (Tu.transpose(1, 0, 2).reshape(act.size, -1)
+                                     @ Cu.transpose(0, 2, 1).reshape(-1, act.size))
             g[act] += Cu.transpose(1, 0, 2).reshape(act.size, -1) @ N[:, u, :].reshape(-1)
             Clu = np.ascontiguousarray(Cl[:, u, :])                            # (j, q)
             GL[act] += (Tu @ Clu.T).transpose(1, 0, 2)
             LL += np.matmul(Clu, M[:, u]) @ Clu.T           # local-local, block diagonal
-        JTJ[:ng, ng:] = GL.reshape(ng, ny * nl)
-        JTJ[ng:, :ng] = JTJ[:ng, ng:].T
-        gl = np.einsum("jup,oup->oj", Cl, N, optimize=True)
-        for o in range(ny):
-            sl = slice(ng + o * nl, ng + (o + 1) * nl)
-            JTJ[sl, sl] = LL[o]
-        g[ng:] = gl.ravel()
-        return JTJ, g, cost
+        g[ng:] = np.einsum("jup,oup->oj", Cl, N, optimize=True).ravel()
+        return _Arrow(GG, GL.reshape(ng, ny * nl), LL), g, cost
 
 
 # -------------------------------------------------------------------------- helpers
@@ -806,23 +844,21 @@ def _balance(st: _State) -> None:
             st.R[-st.wf.size + i] /= c
 
 
-def _solve_arrow(A: np.ndarray, B: np.ndarray, ng: int, ny: int, nl: int,
+def _solve_arrow(A: _Arrow, B: np.ndarray, ng: int, ny: int, nl: int,
                  lam: float = 0.0) -> np.ndarray:
     """Solve ``(A + lam I) X = B`` for the block-arrow normal matrix (global + per-output).
 
     The per-output blocks are eliminated (Schur complement): that is the variable
-    projection of the output-local parameters, at a cost linear in ``n_out``. Only
-    the blocks of ``A`` are read (no dense copy of ``A + lam I``).
+    projection of the output-local parameters, at a cost linear in ``n_out``.
     """
-    Agg = A[:ng, :ng] + lam * np.eye(ng)
-    Agl = A[:ng, ng:].reshape(ng, ny, nl).transpose(1, 0, 2)          # (o, g, l)
-    All = np.stack([A[ng + o * nl:ng + (o + 1) * nl, ng + o * nl:ng + (o + 1) * nl]
-                    for o in range(ny)]) + lam * np.eye(nl)            # (o, l, l)
+    Agg = A.G + lam * np.eye(ng)
+    Agl = A.C.reshape(ng, ny, nl).transpose(1, 0, 2)                   # (o, g, l)
+    All = A.L + lam * np.eye(nl)                                        # (o, l, l)
     Bg, Bl = B[:ng], B[ng:].reshape(ny, nl, -1)                         # (g, k), (o, l, k)
     rhs = np.concatenate([Agl.transpose(0, 2, 1), Bl], axis=2)          # (o, l, g + k)
     X = np.linalg.solve(All, rhs)
     Y, Z = X[:, :, :ng], X[:, :, ng:]
-    Agl2 = A[:ng, ng:]                                                  # (g, o l)
+    Agl2 = A.C                                                          # (g, o l)
     S = Agg - Agl2 @ Y.reshape(ny * nl, ng)
     xg = np.linalg.solve(S, Bg - Agl2 @ Z.reshape(ny * nl, -1))
     xl = Z - Y @ xg
@@ -835,7 +871,7 @@ def _solve_arrow(A: np.ndarray, B: np.ndarray, ng: int, ny: int, nl: int,
 _STEP_TOL = 0.1
 
 
-def _lm_step(A: np.ndarray, gs: np.ndarray, Z: np.ndarray, lam: float,
+def _lm_step(A: _Arrow, gs: np.ndarray, Z: np.ndarray, lam: float,
              prob: _Problem) -> tuple[np.ndarray, float]:
     """Damped step ``(A + lam I + Z Z^T)^{-1} gs`` and its predicted cost decrease.
 
@@ -848,7 +884,7 @@ def _lm_step(A: np.ndarray, gs: np.ndarray, Z: np.ndarray, lam: float,
         step = step - KZ @ np.linalg.solve(np.eye(Z.shape[1]) + Z.T @ KZ, Z.T @ step)
     if not np.all(np.isfinite(step)):
         raise np.linalg.LinAlgError("non-finite step")
-    pred = float(2 * step @ gs - step @ (A @ step) - np.sum((Z.T @ step) ** 2))
+    pred = float(2 * step @ gs - step @ A.matvec(step) - np.sum((Z.T @ step) ** 2))
     return step, pred
 
 
@@ -889,10 +925,10 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
     n_res = 2 * prob.H.size
     while it < max_iter:
         it += 1
-        d = np.sqrt(np.maximum(np.diag(JTJ), 1e-30 * max(np.diag(JTJ).max(), 1e-300)))
+        dj = JTJ.diag()
+        d = np.sqrt(np.maximum(dj, 1e-30 * max(dj.max(), 1e-300)))
         A = JTJ       # scaled in place: A = D^-1 JTJ D^-1 (JTJ is not needed afterwards)
-        A *= (1 / d)[:, None]
-        A *= (1 / d)[None, :]
+        A.scale(1 / d)
         gs = g / d
         Z = prob.gauge(st) * d[:, None]
         # suppress steps along the scale ambiguities (g @ Z = 0 for modal damping) with a

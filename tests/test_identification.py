@@ -266,7 +266,8 @@ def test_gauss_newton_system_matches_finite_differences(viscous):
                       true.L_hat[:, :3].copy(), 1e-3 * rng.standard_normal((5, 2)),
                       np.array([[1.1 * w_top, 0.02 * w_top]]),
                       1e3 * rng.standard_normal((1, 5, 2)))
-    JTJ, g, _ = prob.normal_equations(st)
+    A, g, _ = prob.normal_equations(st)
+    JTJ = A.dense()
     x = prob.pack(st)
 
     def wres(v):
