@@ -495,14 +495,11 @@ class _Problem:
     def evaluate(self, Br: np.ndarray, T: np.ndarray, C: np.ndarray) -> np.ndarray:
         """FRF ``(n_freq, ny, nu)`` of pole-basis coefficients ``C`` via the real basis.
 
-        The real coefficients ``Re(C T^T)`` make the product two real matrix products
-        (instead of a complex one on the larger pole basis).
+        The coefficients ``Re(C T^T)`` on the real basis are real, and that basis is
+        smaller than the pole basis.
         """
-        Cr = np.ascontiguousarray(np.real(C.reshape(-1, C.shape[2]) @ T.T).T)
-        out = np.empty((Br.shape[0], Cr.shape[1]), complex)
-        out.real = np.ascontiguousarray(Br.real) @ Cr
-        out.imag = np.ascontiguousarray(Br.imag) @ Cr
-        return out.reshape(-1, self.ny, self.nu)
+        Cr = np.real(C.reshape(-1, C.shape[2]) @ T.T).T
+        return (Br @ Cr.astype(complex)).reshape(-1, self.ny, self.nu)
 
     def residual(self, st: _State) -> tuple[np.ndarray, float]:
         """Residual ``H - H_fit`` and the weighted cost ``sum W2 |r|^2``."""
@@ -582,15 +579,18 @@ class _Problem:
         # moments M[c, p, q] = Re sum_k W2[k, c] conj(Br_p) Br_q ; N[c, p] = Re sum conj(Br_p) W2 r
         iu = np.triu_indices(nb)
         Bre, Bim = np.ascontiguousarray(Br.real), np.ascontiguousarray(Br.imag)
-        BB = Bre[:, iu[0]] * Bre[:, iu[1]]
-        BB += Bim[:, iu[0]] * Bim[:, iu[1]]
+        BB = np.empty((Br.shape[0], iu[0].size))
+        j = 0
+        for p in range(nb):     # row p of the upper triangle: columns p..nb-1
+            np.multiply(Bre[:, p:p + 1], Bre[:, p:], out=BB[:, j:j + nb - p])
+            BB[:, j:j + nb - p] += Bim[:, p:p + 1] * Bim[:, p:]
+            j += nb - p
         Mt = self.W2.reshape(self.W2.shape[0], -1).T @ BB
         M = np.zeros((ny * nu, nb, nb))
         M[:, iu[0], iu[1]] = Mt
         M[:, iu[1], iu[0]] = Mt
         M = M.reshape(ny, nu, nb, nb)
-        Wr = Wr.reshape(Wr.shape[0], -1)
-        N = (Bre.T @ Wr.real + Bim.T @ Wr.imag).T.reshape(ny, nu, nb)
+        N = np.real(Br.conj().T @ Wr.reshape(Wr.shape[0], -1)).T.reshape(ny, nu, nb)
         # ---- local (per-output) coefficients Cl[j, u, p], identical for every output
         cl = [np.zeros((nf, nu, npb), complex)]
         if nf:
@@ -944,6 +944,8 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
                     # the damped step underestimates the Gauss-Newton step: check that one
                     _, pred_gn = _lm_step(A, gs, Z, 0.0, prob)
                     converged = pred_gn <= floor
+                    if converged:
+                        break   # at the noise floor: the negligible step need not be taken
             except np.linalg.LinAlgError:
                 lam_lm *= nu_lm
                 nu_lm *= 2
@@ -969,17 +971,15 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
                     if rho > 0 else 1.0
                 nu_lm = 2.0
                 break
-            if converged:
-                break   # at the noise floor already: the negligible step need not be taken
             lam_lm *= nu_lm
             nu_lm *= 2
         if not accepted:
-            converged = True  # no decrease possible: at a (local) minimum
+            converged = True  # at the noise floor, or no decrease possible: a local minimum
             break
         rel = (cost - c_new) / max(cost, 1e-300)
         st = trial
         x = prob.pack(st)
-        if converged or rel < 1e-14:
+        if rel < 1e-14:
             cost = c_new
             converged = True
             break
@@ -1266,11 +1266,14 @@ def _finish(prob: _Problem, st: _State, frf: FrequencyResponse, iters: int, conv
     Hfit = prob.predict(st)
     r = prob.H - Hfit
     W2 = prob.W2
-    r2 = r.real ** 2 + r.imag ** 2
-    err2 = W2 * r2
-    ref2 = W2 * (prob.H.real ** 2 + prob.H.imag ** 2)
-    error = float(np.sqrt(err2.sum() / ref2.sum()))
-    ch_err = np.sqrt(err2.sum(0) / ref2.sum(0))
+    rv = r.view(float).reshape(*r.shape, 2)
+    r2 = np.einsum("koux,koux->kou", rv, rv)
+    err_ch = np.einsum("kou,kou->ou", W2, r2)
+    Hv = np.ascontiguousarray(prob.H).view(float).reshape(*r.shape, 2)
+    ref_ch = np.einsum("kou,koux,koux->ou", W2, Hv, Hv)
+    ref_sum = float(ref_ch.sum())
+    error = float(np.sqrt(err_ch.sum() / ref_sum))
+    ch_err = np.sqrt(err_ch / ref_ch)
     noise_ratio = None
     if frf.variance is not None:
         v = np.asarray(frf.variance)
@@ -1285,7 +1288,7 @@ def _finish(prob: _Problem, st: _State, frf: FrequencyResponse, iters: int, conv
     en, err_wo = _mode_energies(prob, st, r, Hfit)
     en_share = en / en.sum() if en.sum() > 0 else en
     for i in range(nr + nf):
-        e_wo = float(np.sqrt(err_wo[i] / ref2.sum()))
+        e_wo = float(np.sqrt(err_wo[i] / ref_sum))
         rig = i < nr
         rows.append(ModeFit(mode=i, kind="rigid" if rig else "flexible",
                             freq_hz=0.0 if rig else float(st.wf[i - nr] / (2 * np.pi)),
