@@ -506,9 +506,6 @@ class _Problem:
         r = self.H - self.predict(st)
         return r, _wsum(self.W2, r)
 
-    def cost(self, st: _State) -> float:
-        return self.residual(st)[1]
-
     # -- Gauss-Newton system
     def normal_equations(self, st: _State, r: np.ndarray | None = None
                          ) -> tuple[_Arrow, np.ndarray, float]:
@@ -532,7 +529,7 @@ class _Problem:
             r = self.H - self.evaluate(Br, T, C)
         Wr = self.W2 * r
         cost = float(np.vdot(r, Wr).real)
-        # ---- global Jacobian coefficients Cg[a, o, u, p]
+        # ---- Jacobian coefficients of the pole parameters, blocks[a, o, u, p] (pole basis)
         E = lam[:, None] - lam[None, :]
         with np.errstate(divide="ignore", invalid="ignore"):
             E = np.where(np.abs(E) > 1e-12 * np.abs(lam).max(initial=1.0), 1.0 / E, 0.0)
@@ -869,6 +866,11 @@ def _solve_arrow(A: _Arrow, B: np.ndarray, ng: int, ny: int, nl: int,
 # the remaining Gauss-Newton step must be shorter than this fraction of the statistical
 # uncertainty of the estimate, measured in the metric of J^T W J.
 _STEP_TOL = 0.1
+# Directions whose curvature in the Marquardt-scaled J^T W J is below this (relative to the
+# unit diagonal) have a standard deviation over 1000 times that of a single parameter:
+# the data do not determine them (e.g. two upper-residual pseudo-modes that merge), and
+# the stopping rule measures the remaining step in the determined directions only.
+_UNRESOLVED = 1e-6
 
 
 def _lm_step(A: _Arrow, gs: np.ndarray, Z: np.ndarray, lam: float,
@@ -889,7 +891,8 @@ def _lm_step(A: _Arrow, gs: np.ndarray, Z: np.ndarray, lam: float,
 
 
 def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
-                         step_tol: float = _STEP_TOL) -> tuple[_State, int, bool, float]:
+                         step_tol: float = _STEP_TOL, unresolved: float = _UNRESOLVED
+                         ) -> tuple[_State, int, bool, float]:
     """Bounded Levenberg-Marquardt with Marquardt (diagonal) scaling.
 
     Damping as in Madsen, Nielsen & Tingleff (2004), with the initial
@@ -906,9 +909,10 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
     error, ``pred <= step_tol^2 p cost / nu``: further steps would move the
     parameters by a small fraction of their standard deviation. For noise-free
     data ``cost`` is the model error itself and the rule asks for a relative cost
-    decrease below ``step_tol^2 p / nu``, i.e. the rounding floor. A step that
-    no damping can make decrease the cost also ends the iteration (a local
-    minimum).
+    decrease below ``step_tol^2 p / nu``, i.e. the rounding floor. The step is
+    measured with the damping ``unresolved`` (default ``_UNRESOLVED``): directions
+    the data leave undetermined (scaled curvature below ``1e-6``) do not count. A step that no
+    damping can make decrease the cost also ends the iteration (a local minimum).
 
     References
     ----------
@@ -941,9 +945,11 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
             try:
                 step, pred = _lm_step(A, gs, Z, lam_lm, prob)
                 if k == 0 and pred <= floor:
-                    # the damped step underestimates the Gauss-Newton step: check that one
-                    _, pred_gn = _lm_step(A, gs, Z, 0.0, prob)
-                    converged = pred_gn <= floor
+                    # a damped step underestimates the Gauss-Newton step: check the step
+                    # with the damping _UNRESOLVED (the predicted decrease falls with the
+                    # damping, so a smaller lambda already bounds it)
+                    converged = lam_lm <= unresolved or \
+                        _lm_step(A, gs, Z, unresolved, prob)[1] <= floor
                     if converged:
                         break   # at the noise floor: the negligible step need not be taken
             except np.linalg.LinAlgError:
@@ -1157,8 +1163,10 @@ def fit_modal(
                        viscous=False, free_rigid=prob.free_rigid, use_res=prob.use_res,
                        n_pm=n_pm)
         # its minimum lies about one statistical error (step_tol = 1) from the full one:
-        # iterating it more precisely than that would be wasted
-        st = _levenberg_marquardt(sub, st, max_iter, step_tol=1.0)[0]
+        # iterating it more precisely than that would be wasted; but its steps are cheap,
+        # so it follows the weakly determined directions too (unresolved = 0: the full
+        # Gauss-Newton step), where the iteration is slow and nonlinear
+        st = _levenberg_marquardt(sub, st, max_iter, step_tol=1.0, unresolved=0.0)[0]
     st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter)
     if damping == "viscous" and nf:
         prob = _Problem(freq, H, W2, nr, nf, viscous=True, free_rigid=prob.free_rigid,
