@@ -213,21 +213,30 @@ def test_nonconvergence_warns():
     assert not fit.converged and fit.iterations == 1
 
 
-@pytest.fixture(scope="module")
-def band_edge_frf():
-    """24 outputs x 6 inputs of the wafer stage, band up to 2250 Hz (7th mode at 2296 Hz)."""
+def _sub_campaign(n_out: int, n_in: int, fmax: float, seed: int):
+    """The first ``n_out`` sensors and ``n_in`` actuators of the wafer stage, 2400 lines."""
     ws = WaferStage()
-    full = ws.measure_frf(freq=np.linspace(1.0, 2250.0, 2400), noise=0.01, seed=3)
-    frf = FrequencyResponse(full.freq, full.H[:, :24, :6], output_xy=full.output_xy[:24],
-                            input_xy=full.input_xy[:6], variance=full.variance[:, :24, :6])
+    full = ws.measure_frf(freq=np.linspace(1.0, fmax, 2400), noise=0.01, seed=seed)
+    frf = FrequencyResponse(full.freq, full.H[:, :n_out, :n_in],
+                            output_xy=full.output_xy[:n_out], input_xy=full.input_xy[:n_in],
+                            variance=full.variance[:, :n_out, :n_in])
     return frf, ws.truth_model(frf.output_xy, frf.input_xy, n_modes=9)
 
 
-def test_fit_at_noise_floor_does_not_warn(band_edge_frf):
-    """Issue 17: a fit whose residual is at the noise level (ratio within 10 % of 1) with an
-    unmodelled mode just above the band converges without a warning (measured: 3 iterations
-    on all lines, noise ratio 1.04, frequencies within 7e-6)."""
-    frf, truth = band_edge_frf
+@pytest.fixture(scope="module")
+def band_edge_frf():
+    """24 outputs x 6 inputs, band up to 2250 Hz (the 7th mode is at 2296 Hz)."""
+    return _sub_campaign(24, 6, 2250.0, seed=3)
+
+
+@pytest.mark.parametrize("case", ["band_edge", "few_channels"])
+def test_fit_at_noise_floor_does_not_warn(case, band_edge_frf):
+    """Issue 17: fits whose residual is at the noise level (ratio within 10 % of 1)
+    converge without a warning: an unmodelled mode just above the band (measured: 3
+    iterations on all lines, noise ratio 1.04), and 12 x 4 channels whose two upper
+    pseudo-modes merge (before the rule ignored undetermined directions: a warning after
+    60 iterations at noise ratio 1.004; now 4)."""
+    frf, truth = band_edge_frf if case == "band_edge" else _sub_campaign(12, 4, 2000.0, 2)
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         fit = fit_modal(frf, n_flex=6)
