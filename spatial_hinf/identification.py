@@ -897,8 +897,9 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
 
     Damping as in Madsen, Nielsen & Tingleff (2004), with the initial
     ``lambda = 1e-6`` they recommend when the start is believed close to the
-    minimum (here: the LSFD start on CMIF poles); ``lambda`` shrinks by at most a
-    factor 3 per accepted step (Nielsen's rule) and doubles progressively on rejection.
+    minimum (here: the LSFD start on CMIF poles); after an accepted step ``lambda``
+    shrinks tenfold when the gain ratio exceeds 0.5 (Marquardt's factor) and follows
+    Nielsen's rule otherwise; it doubles progressively on rejection.
 
     Stopping rule at the noise floor: with ``p`` identifiable parameters (gauge
     directions excluded), ``nu = n_residuals - p`` degrees of freedom and the
@@ -911,8 +912,9 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
     data ``cost`` is the model error itself and the rule asks for a relative cost
     decrease below ``step_tol^2 p / nu``, i.e. the rounding floor. The step is
     measured with the damping ``unresolved`` (default ``_UNRESOLVED``): directions
-    the data leave undetermined (scaled curvature below ``1e-6``) do not count. A step that no
-    damping can make decrease the cost also ends the iteration (a local minimum).
+    the data leave undetermined (scaled curvature below ``1e-6``) do not count. A
+    step that no damping can make decrease the cost also ends the iteration (a
+    local minimum).
 
     References
     ----------
