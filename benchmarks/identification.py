@@ -233,6 +233,16 @@ def main() -> None:
             frf, truth, args.pol_order, repeat=args.repeat)
     print()
     print(table(results, truth))
+    ours = results["fit_modal (no true values)"]
+    rows = ours["rows"]
+    crit = (f"fit_modal: max |df| {100 * max(abs(r['df']) for r in rows):.5f} % (<= 0.001), "
+            f"max |dzeta| {100 * max(abs(r['dz']) for r in rows):.4f} % (<= 0.1), "
+            f"min MAC {min(min(r['macL'], r['macR']) for r in rows):.7f} (>= 0.99999)")
+    peer = [r for n, r in results.items() if n.startswith("sdypy") and "error" not in r]
+    if peer:
+        crit += (f"; median wall {ours['wall']:.2f} s vs sdypy-EMA {peer[0]['wall']:.2f} s "
+                 f"(ratio {ours['wall'] / peer[0]['wall']:.2f})")
+    print(crit)
     if not args.quick:
         wv = WaferStage(damping_coupling=0.3)
         frv = wv.measure_frf(noise=0.01, seed=0)
