@@ -715,7 +715,8 @@ def _find_poles(freq: np.ndarray, H: np.ndarray, nf: int) -> tuple[np.ndarray, n
 
 
 def _informative_lines(freq: np.ndarray, wf: np.ndarray, zeta: np.ndarray,
-                       halfwidths: float = 3.0, per_halfwidth: int = 4, decimate: int = 8
+                       w_upper: float | None = None, halfwidths: float = 3.0,
+                       per_halfwidth: int = 4, decimate: int = 8
                        ) -> tuple[np.ndarray, np.ndarray] | None:
     """Lines for the first Levenberg-Marquardt stage and their quadrature weights.
 
@@ -726,7 +727,11 @@ def _informative_lines(freq: np.ndarray, wf: np.ndarray, zeta: np.ndarray,
     number of lines it stands for (rectangle rule): within ``halfwidths``
     half-bandwidths of a start pole the spacing is at most
     ``zeta_i omega_i / per_halfwidth`` (every line if the grid is coarser), elsewhere
-    every ``decimate``-th line; the band edges are kept. The fit on these lines
+    every ``decimate``-th line; the band edges are kept, and with ``w_upper`` (the
+    lowest pseudo-mode start above the band, rad/s) every line within its distance
+    below the top of the band, where the weakly determined upper residual is
+    seen (decimating them leaves its pseudo-modes far from where all lines put
+    them, and the approach along that nonlinear valley is slow). The fit on these lines
     reaches the neighbourhood of the minimum at a fraction of the cost; the final
     iterations use every line. Returns ``None`` when the selection would not be much
     smaller than the band.
@@ -739,6 +744,8 @@ def _informative_lines(freq: np.ndarray, wf: np.ndarray, zeta: np.ndarray,
         near = np.abs(f - w) <= max(halfwidths * z * w, 3 * df)
         local = max(1, int(z * w / per_halfwidth / df)) if df > 0 else 1
         stride[near] = np.minimum(stride[near], local)
+    if w_upper is not None:
+        stride[f >= f[-1] - (w_upper - f[-1])] = 1
     idx, mult = [], []
     k = 0
     while k < n - 1:
@@ -1156,7 +1163,7 @@ def fit_modal(
     wu0 = w_top * (1.05 + 0.1 * np.arange(n_pm))
     pm0 = np.column_stack([wu0, 2 * 0.01 * wu0]).reshape(n_pm, 2)
     st = _lsfd(prob, wf0, z0, Lr0, free_rigid=prob.free_rigid, pm=pm0)
-    coarse = _informative_lines(freq, wf0, z0)
+    coarse = _informative_lines(freq, wf0, z0, w_upper=wu0.min() if n_pm else None)
     if coarse is not None:
         # approach the minimum on the lines that carry the pole information (and a
         # quadrature-weighted sample of the rest), then finish on all lines
