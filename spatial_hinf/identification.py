@@ -55,8 +55,9 @@ Algorithm
    (Woodbury update of the Schur solve) and a cost-neutral rebalancing after each
    step; iterations are capped by ``max_iter``.
 3. **Lines that carry information first.** The first Levenberg-Marquardt stage
-   runs on the lines near the start poles (at most a quarter half-bandwidth apart)
-   and every 8th line elsewhere, weighted by the number of lines each stands for;
+   runs on the lines near the start poles (at most a quarter half-bandwidth apart),
+   all lines at the top of the band (where the upper residual shows) and every 8th
+   line elsewhere, weighted by the number of lines each stands for;
    it stops at one statistical error of its own minimum. The second stage iterates
    on all lines until the remaining Gauss-Newton step is below a tenth of the
    estimate's statistical error (the noise-floor stopping rule of
