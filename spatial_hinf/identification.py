@@ -874,6 +874,8 @@ def _solve_arrow(A: _Arrow, B: np.ndarray, ng: int, ny: int, nl: int,
 # the remaining Gauss-Newton step must be shorter than this fraction of the statistical
 # uncertainty of the estimate, measured in the metric of J^T W J.
 _STEP_TOL = 0.1
+# the same for weights="none" (see fit_modal: the noise estimate does not apply there)
+_STEP_TOL_UNWEIGHTED = 1e-4
 # Directions whose curvature in the Marquardt-scaled J^T W J is below this (relative to the
 # unit diagonal) have a standard deviation over 1000 times that of a single parameter:
 # the data do not determine them (e.g. two upper-residual pseudo-modes that merge), and
@@ -1050,7 +1052,9 @@ def fit_modal(
         ``frf.output_xy`` (only their ``R`` rows are estimated). ``"free"``: rigid
         shapes estimated too (normalised by an SVD of the rigid residue).
     weights : {"relative", "variance", "none"}
-        Per-entry weights: ``1/|H|``, ``1/sqrt(variance)`` or none.
+        Per-entry weights: ``1/|H|``, ``1/sqrt(variance)`` or none. Unweighted
+        residuals do not whiten FRF noise, so the noise-floor stopping rule then asks
+        for a remaining step 1000 times shorter and every line is used throughout.
     freq_range : (float, float), optional
         Band in Hz to fit (default: all lines).
     init : ModalModel or dict, optional
@@ -1164,7 +1168,18 @@ def fit_modal(
     wu0 = w_top * (1.05 + 0.1 * np.arange(n_pm))
     pm0 = np.column_stack([wu0, 2 * 0.01 * wu0]).reshape(n_pm, 2)
     st = _lsfd(prob, wf0, z0, Lr0, free_rigid=prob.free_rigid, pm=pm0)
-    coarse = _informative_lines(freq, wf0, z0, w_upper=wu0.min() if n_pm else None)
+    # The noise-floor rule estimates one noise variance from the weighted residual, valid
+    # when the weights whiten the noise ("variance"; "relative" for noise proportional to
+    # |H|). Unweighted residuals are dominated by the noise of the large low-frequency
+    # response while the resonances are measured far more precisely: their statistical
+    # error would be overstated, so the step must be far shorter, and the full
+    # Gauss-Newton step counts. Their sum is also dominated by the lowest lines, where
+    # the 1/omega^2 response varies fastest relative to itself: no line subset stands
+    # for it.
+    unweighted = weights == "none"
+    tol, unres = (_STEP_TOL_UNWEIGHTED, 0.0) if unweighted else (_STEP_TOL, _UNRESOLVED)
+    coarse = None if unweighted else \
+        _informative_lines(freq, wf0, z0, w_upper=wu0.min() if n_pm else None)
     if coarse is not None:
         # approach the minimum on the lines that carry the pole information (and a
         # quadrature-weighted sample of the rest), then finish on all lines
@@ -1176,12 +1191,13 @@ def fit_modal(
         # iterating it more precisely than that would be wasted; but its steps are cheap,
         # so it follows the weakly determined directions too (unresolved = 0: the full
         # Gauss-Newton step), where the iteration is slow and nonlinear
-        st = _levenberg_marquardt(sub, st, max_iter, step_tol=1.0, unresolved=0.0)[0]
-    st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter)
+        st = _levenberg_marquardt(sub, st, max_iter, step_tol=10 * tol, unresolved=0.0)[0]
+    st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter, step_tol=tol,
+                                                 unresolved=unres)
     if damping == "viscous" and nf:
         prob = _Problem(freq, H, W2, nr, nf, viscous=True, free_rigid=prob.free_rigid,
                         use_res=prob.use_res, n_pm=n_pm, free_pm=False)
-        st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter)
+        st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter, step_tol=tol)
     if not conv:
         warnings.warn(f"fit_modal: Levenberg-Marquardt did not converge in {max_iter} "
                       "iterations; try a larger max_iter, a narrower freq_range around the "
