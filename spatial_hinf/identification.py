@@ -39,8 +39,12 @@ Algorithm
    ``-1/omega^2`` and ``1`` (plus ``g_u`` and its two derivatives per pseudo-mode).
    Hence the Gauss-Newton matrix ``J^T W J`` is assembled from per-channel
    *moment matrices* of these functions, at a cost of
-   ``O(n_freq n_out n_in (4 n_flex)^2)`` per iteration and without ever forming
-   the ``(2 n_freq n_out n_in) x n_par`` Jacobian. The ``L_hat`` rows and the
+   ``O(n_freq n_out n_in (3 n_flex)^2 / 2)`` per iteration and without ever forming
+   the ``(2 n_freq n_out n_in) x n_par`` Jacobian. Every derivative is a
+   real-rational function of ``s``, so on the real basis ``q, s q, q^2, s q^2`` of
+   each conjugate pole pair (``q = 1/((s - lambda)(s - conj lambda))``; ``s q`` drops
+   out for modal damping) its coefficients are real and only the real parts of the
+   moments are needed. The ``L_hat`` rows and the
    residual rows are local to one output: the normal matrix is block-arrow
    shaped, and eliminating those blocks is exactly the variable projection of
    Golub & Pereyra (1973) in its Gauss-Newton (Kaufman) form -- the outputs enter
@@ -50,6 +54,15 @@ Algorithm
    ambiguity ``l_i r_i^T`` is removed by a penalty on the exact null directions
    (Woodbury update of the Schur solve) and a cost-neutral rebalancing after each
    step; iterations are capped by ``max_iter``.
+3. **Lines that carry information first.** The first Levenberg-Marquardt stage
+   runs on the lines near the start poles (at most a quarter half-bandwidth apart),
+   all lines at the top of the band (where the upper residual shows) and every 8th
+   line elsewhere, weighted by the number of lines each stands for;
+   it stops at one statistical error of its own minimum. The second stage iterates
+   on all lines until the remaining Gauss-Newton step is below a tenth of the
+   estimate's statistical error (the noise-floor stopping rule of
+   :func:`_levenberg_marquardt`), so "converged" means the fit has reached the
+   noise floor, and the warning means that it has not.
 
 Weights: ``"relative"`` divides each entry by the measured ``|H|`` (the error is
 a relative error per entry); ``"variance"`` divides by the noise standard
@@ -79,6 +92,10 @@ References
 G. H. Golub and V. Pereyra, "The differentiation of pseudo-inverses and nonlinear
 least squares problems whose variables separate", SIAM J. Numer. Anal. 10(2),
 1973, doi:10.1137/0710036.
+L. Kaufman, "A variable projection method for solving separable nonlinear least
+squares problems", BIT 15, 1975, doi:10.1007/BF01932995.
+K. Madsen, H. B. Nielsen, O. Tingleff, "Methods for non-linear least squares
+problems", 2nd ed., IMM, DTU, 2004 (damping update and its start value).
 P. Guillaume, P. Verboven, S. Vanlanduit, H. Van der Auweraer, B. Peeters,
 "A poly-reference implementation of the least-squares complex frequency-domain
 estimator", IMAC 2003 (the LSCF/LSFD baseline).
@@ -164,9 +181,11 @@ class ModalFit:
         ``sqrt(mean(|H - H_fit|^2 / variance))``: 1 means the residual is at the
         noise level. ``None`` when ``frf.variance`` is not given.
     iterations : int
-        Levenberg-Marquardt iterations (of the last stage).
+        Levenberg-Marquardt iterations of the last stage (on all lines).
     converged : bool
-        Whether the iteration met its tolerance.
+        Whether the iteration stopped at its noise floor: the remaining Gauss-Newton
+        step is below a tenth of the estimate's statistical error (or no step can
+        decrease the cost).
     residual : numpy.ndarray or None, shape (n_out, n_in)
         The real upper-residual matrix ``D_res`` (``None`` if not used).
     upper_modes : numpy.ndarray, shape (n_upper, 2)
@@ -239,6 +258,47 @@ class _State:
     def copy(self) -> _State:
         return _State(self.wf.copy(), self.Dm.copy(), self.R.copy(), self.Lf.copy(),
                       self.Lr.copy(), self.Dres.copy(), self.pm.copy(), self.Au.copy())
+
+
+@dataclass
+class _Arrow:
+    """Symmetric block-arrow matrix ``[[G, C], [C^T, blkdiag(L_o)]]`` (internal).
+
+    The Gauss-Newton matrix of the fit: ``G`` couples the global parameters, ``C`` the
+    global with each output's local ones, ``L[o]`` the local parameters of output ``o``
+    (different outputs share no local parameter).
+    """
+
+    G: np.ndarray       # (ng, ng)
+    C: np.ndarray       # (ng, ny * nl)
+    L: np.ndarray       # (ny, nl, nl)
+
+    def diag(self) -> np.ndarray:
+        return np.concatenate([np.diag(self.G), np.einsum("oii->oi", self.L).ravel()])
+
+    def scale(self, s: np.ndarray) -> None:
+        """In place ``A <- S A S`` with ``S = diag(s)``."""
+        ng = self.G.shape[0]
+        sg, sl = s[:ng], s[ng:]
+        self.G *= sg[:, None] * sg[None, :]
+        self.C *= sg[:, None]
+        self.C *= sl[None, :]
+        sl3 = sl.reshape(self.L.shape[:2])
+        self.L *= sl3[:, :, None] * sl3[:, None, :]
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        ng = self.G.shape[0]
+        xg, xl = x[:ng], x[ng:]
+        yl = np.einsum("oij,oj->oi", self.L, xl.reshape(self.L.shape[:2])).ravel()
+        return np.concatenate([self.G @ xg + self.C @ xl, self.C.T @ xg + yl])
+
+    def dense(self) -> np.ndarray:
+        ng, (ny, nl, _) = self.G.shape[0], self.L.shape
+        A = np.zeros((ng + ny * nl, ng + ny * nl))
+        A[:ng, :ng], A[:ng, ng:], A[ng:, :ng] = self.G, self.C, self.C.T
+        for o in range(ny):
+            A[ng + o * nl:ng + (o + 1) * nl, ng + o * nl:ng + (o + 1) * nl] = self.L[o]
+        return A
 
 
 class _Problem:
@@ -361,6 +421,59 @@ class _Problem:
                           np.ones((self.w.size, 1), complex), gu,
                           -2 * pm[None, :, 0] * gu ** 2, -1j * w * gu ** 2])
 
+    def real_basis(self, lam: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Real-rational basis ``Br`` and the map ``T`` with ``B = Br T`` (``T`` complex).
+
+        The model and every derivative with respect to a real parameter are real-rational
+        functions of ``s`` (``F(conj s) = conj F(s)``), so their pole-basis coefficients
+        on ``lam_r`` and ``conj(lam_r)`` are conjugate. Pairing each pole ``x`` with a
+        partner ``y`` that makes ``q = 1/((s - x)(s - y))`` real-rational (its conjugate,
+        or another real pole), ``1/(s - x) = (s - y) q`` and
+        ``1/(s - x)^2 = q + y (y - x) q^2 + (x - y) s q^2`` (using
+        ``s^2 q^2 = q + (x + y) s q^2 - x y q^2``): the four functions
+        ``q, s q, q^2, s q^2`` span the pair's space and carry *real* coefficients. With
+        real coefficients ``c`` the Gauss-Newton matrix is ``c^T Re(Br^H W Br) c``: only
+        the real part of the moment matrices is needed (one real product instead of two).
+        For modal damping each pair is one mode with the model term ``l r^T q`` and the
+        derivatives ``-2 omega l r^T q^2`` and ``-l r^T s q^2``: the coefficient of
+        ``s q`` vanishes identically and that function is left out (3 functions per mode).
+        """
+        n2 = lam.size
+        used = np.zeros(n2, bool)
+        pairs = []
+        for r in np.argsort(-lam.imag):      # poles with positive imaginary part first
+            if used[r]:
+                continue
+            used[r] = True
+            cand = np.flatnonzero(~used)
+            if lam[r].imag > 0:
+                b = cand[np.argmin(np.abs(lam[cand] - lam[r].conj()))]
+            else:                            # real poles pair among themselves
+                b = cand[np.argmin(np.abs(lam[cand].imag) + np.abs(lam[cand] - lam[r]))]
+            used[b] = True
+            pairs.append((r, b))
+        keep = (0, 2, 3) if not self.viscous else (0, 1, 2, 3)
+        nk = len(keep)
+        nb = nk * len(pairs) + B.shape[1] - 2 * n2
+        T = np.zeros((nb, B.shape[1]), complex)
+        s = self.s
+        cols = []
+        for j, (a, b) in enumerate(pairs):
+            q = 1.0 / ((s - lam[a]) * (s - lam[b]))
+            fun = (q, s * q, q * q, s * q * q)
+            for x, y in ((a, b), (b, a)):
+                full = np.zeros((4, 2), complex)
+                full[0, 0], full[1, 0] = -lam[y], 1.0                      # 1/(s - x)
+                full[0, 1] = 1.0                                            # 1/(s - x)^2
+                full[2, 1], full[3, 1] = lam[y] * (lam[y] - lam[x]), lam[x] - lam[y]
+                T[nk * j:nk * (j + 1), x] = full[keep, 0]
+                T[nk * j:nk * (j + 1), n2 + x] = full[keep, 1]
+            cols.extend(fun[k] for k in keep)
+        rest = np.arange(2 * n2, B.shape[1])
+        T[nk * len(pairs) + np.arange(rest.size), rest] = 1.0
+        Br = np.column_stack(cols + [B[:, rest]]) if cols else B[:, rest].copy()
+        return Br, T
+
     def model_coef(self, st: _State, lam, V, a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Model coefficients ``C[o, u, p]`` on the basis, ``P = L V / a``, ``Q = R^T V / a``."""
         n2 = lam.size
@@ -377,16 +490,33 @@ class _Problem:
     def predict(self, st: _State) -> np.ndarray:
         lam, V, a = self.poles(st)
         C, _, _ = self.model_coef(st, lam, V, a)
-        B = self.basis(lam, st.pm)
-        return (B @ C.reshape(-1, C.shape[2]).T).reshape(-1, self.ny, self.nu)
+        Br, T = self.real_basis(lam, self.basis(lam, st.pm))
+        return self.evaluate(Br, T, C)
 
-    def cost(self, st: _State) -> float:
+    def evaluate(self, Br: np.ndarray, T: np.ndarray, C: np.ndarray) -> np.ndarray:
+        """FRF ``(n_freq, ny, nu)`` of pole-basis coefficients ``C`` via the real basis.
+
+        The coefficients ``Re(C T^T)`` on the real basis are real, and that basis is
+        smaller than the pole basis.
+        """
+        Cr = np.real(C.reshape(-1, C.shape[2]) @ T.T).T
+        return (Br @ Cr.astype(complex)).reshape(-1, self.ny, self.nu)
+
+    def residual(self, st: _State) -> tuple[np.ndarray, float]:
+        """Residual ``H - H_fit`` and the weighted cost ``sum W2 |r|^2``."""
         r = self.H - self.predict(st)
-        return float(np.sum(self.W2 * (r.real ** 2 + r.imag ** 2)))
+        return r, _wsum(self.W2, r)
 
     # -- Gauss-Newton system
-    def normal_equations(self, st: _State) -> tuple[np.ndarray, np.ndarray, float]:
-        """``(J^T W J, J^T W r, cost)`` assembled from moment matrices."""
+    def normal_equations(self, st: _State, r: np.ndarray | None = None
+                         ) -> tuple[_Arrow, np.ndarray, float]:
+        """``(J^T W J, J^T W r, cost)`` assembled from moment matrices.
+
+        ``J^T W J`` is returned as its blocks (:class:`_Arrow`): global-global,
+        global-local and the per-output local blocks; the output-output blocks vanish.
+
+        ``r``: the residual at ``st`` if already known (from :meth:`residual`).
+        """
         nf, nr, nu, ny = self.nf, self.nr, self.nu, self.ny
         lam, V, a = self.poles(st)
         n2 = lam.size
@@ -394,22 +524,13 @@ class _Problem:
         B = self.basis(lam, st.pm)
         npb = B.shape[1]
         rig, con = 2 * n2, 2 * n2 + 1
-        Hm = (B @ C.reshape(-1, npb).T).reshape(-1, ny, nu)
-        r = self.H - Hm
+        Br, T = self.real_basis(lam, B)
+        nb = Br.shape[1]
+        if r is None:
+            r = self.H - self.evaluate(Br, T, C)
         Wr = self.W2 * r
-        cost = float(np.sum(self.W2 * (r.real ** 2 + r.imag ** 2)))
-        # moments M[c, p, q] = sum_k W2[k, c] conj(B_p) B_q ; N[c, p] = sum_k conj(B_p) W2 r
-        iu = np.triu_indices(npb)
-        BB = (B.conj()[:, iu[0]] * B[:, iu[1]])
-        W2c = self.W2.reshape(self.W2.shape[0], -1)
-        Mt = W2c.T @ BB.real + 1j * (W2c.T @ BB.imag)
-        M = np.zeros((ny * nu, npb, npb), complex)
-        M[:, iu[0], iu[1]] = Mt
-        M[:, iu[1], iu[0]] = Mt.conj()
-        M = M.reshape(ny, nu, npb, npb)
-        N = (B.conj().T @ Wr.reshape(Wr.shape[0], -1)).T.reshape(ny, nu, npb)
-
-        # ---- global Jacobian coefficients Cg[a, o, u, p]
+        cost = float(np.vdot(r, Wr).real)
+        # ---- Jacobian coefficients of the pole parameters, blocks[a, o, u, p] (pole basis)
         E = lam[:, None] - lam[None, :]
         with np.errstate(divide="ignore", invalid="ignore"):
             E = np.where(np.abs(E) > 1e-12 * np.abs(lam).max(initial=1.0), 1.0 / E, 0.0)
@@ -435,23 +556,39 @@ class _Problem:
                     cg[..., :n2] = -S
                     cg[..., n2:2 * n2] = -X
                 blocks.append(cg)
-        # R rows: rigid then flexible
-        cR = np.zeros(((nr + nf) * nu, ny, nu, npb), complex)
-        for m in range(nr + nf):
-            for u in range(nu):
-                k = m * nu + u
-                if m < nr:
-                    cR[k, :, u, rig] = st.Lr[:, m]
-                else:
-                    cR[k, :, u, :n2] = P * V[m - nr][None, :]
-        blocks.append(cR)
+        # pole (and pseudo-mode) coefficients Cp[a, o, u, p] on the real basis
         npm = self.n_pm
         for k in range(npm if self.free_pm else 0):
             c = np.zeros((2, ny, nu, npb), complex)
             c[0, :, :, 2 * n2 + 2 + npm + k] = st.Au[k]
             c[1, :, :, 2 * n2 + 2 + 2 * npm + k] = st.Au[k]
             blocks.append(c)
-        Cg = np.concatenate(blocks, axis=0)
+        n_pole = nf + len(self.dpairs)
+        Cp = (np.real(np.concatenate(blocks, axis=0) @ T.T) if blocks
+              else np.zeros((0, ny, nu, nb)))
+        # R rows (rigid then flexible): R[m, u] acts on input u only, with coefficients
+        # cR[m, o, p] that are the same for every input
+        cR = np.zeros((nr + nf, ny, npb), complex)
+        cR[:nr, :, rig] = st.Lr.T
+        if nf:
+            cR[nr:, :, :n2] = P[None, :, :] * V[:, None, :]
+        cR = np.real(cR @ T.T)
+        # ---- real-rational basis (see real_basis): real coefficients and moments
+        # moments M[c, p, q] = Re sum_k W2[k, c] conj(Br_p) Br_q ; N[c, p] = Re sum conj(Br_p) W2 r
+        iu = np.triu_indices(nb)
+        Bre, Bim = np.ascontiguousarray(Br.real), np.ascontiguousarray(Br.imag)
+        BB = np.empty((Br.shape[0], iu[0].size))
+        j = 0
+        for p in range(nb):     # row p of the upper triangle: columns p..nb-1
+            np.multiply(Bre[:, p:p + 1], Bre[:, p:], out=BB[:, j:j + nb - p])
+            BB[:, j:j + nb - p] += Bim[:, p:p + 1] * Bim[:, p:]
+            j += nb - p
+        Mt = self.W2.reshape(self.W2.shape[0], -1).T @ BB
+        M = np.zeros((ny * nu, nb, nb))
+        M[:, iu[0], iu[1]] = Mt
+        M[:, iu[1], iu[0]] = Mt
+        M = M.reshape(ny, nu, nb, nb)
+        N = np.real(Br.conj().T @ Wr.reshape(Wr.shape[0], -1)).T.reshape(ny, nu, nb)
         # ---- local (per-output) coefficients Cl[j, u, p], identical for every output
         cl = [np.zeros((nf, nu, npb), complex)]
         if nf:
@@ -468,45 +605,41 @@ class _Problem:
             c = np.zeros((nu, nu, npb), complex)
             c[np.arange(nu), np.arange(nu), 2 * n2 + 2 + k] = 1.0
             cl.append(c)
-        Cl = np.concatenate(cl, axis=0)
+        Cl = np.real(np.concatenate(cl, axis=0) @ T.T)
 
         ng, nl = self.n_glob, self.n_loc
-        JTJ = np.zeros((self.n_par, self.n_par))
+        GG = np.zeros((ng, ng))
         g = np.zeros(self.n_par)
         # global-global and global-local, exploiting that an R[m, u] parameter only acts
         # on input u: per input, only the pole, pseudo-mode and that input's R rows are
         # active (small per-channel GEMMs, below BLAS threading thresholds)
-        Cg4 = Cg.reshape(ng, ny, nu, npb)
-        n_pole = nf + len(self.dpairs)
         r0 = n_pole
         GL = np.zeros((ng, ny, nl))
+        LL = np.zeros((ny, nl, nl))
         for u in range(nu):
             act = np.concatenate([np.arange(n_pole), r0 + np.arange(nr + nf) * nu + u,
                                   np.arange(r0 + (nr + nf) * nu, ng)])
-            Cu = np.ascontiguousarray(Cg4[act][:, :, u, :].transpose(1, 0, 2))  # (o, a, p)
-            Cuc = Cu.conj()
-            Tu = np.empty_like(Cu)
-            for o in range(ny):
-                np.matmul(Cuc[o], M[o, u], out=Tu[o])
-            JTJ[np.ix_(act, act)] += np.real(Tu.transpose(1, 0, 2).reshape(act.size, -1)
-                                             @ Cu.transpose(0, 2, 1).reshape(-1, act.size))
-            g[act] += np.real(Cuc.transpose(1, 0, 2).reshape(act.size, -1)
-                              @ N[:, u, :].reshape(-1))
-            GL[act] += np.real(np.einsum("oaq,jq->aoj", Tu, Cl[:, u, :]))
-        JTJ[:ng, ng:] = GL.reshape(ng, ny * nl)
-        JTJ[ng:, :ng] = JTJ[:ng, ng:].T
-        # local-local (block diagonal)
-        U = np.einsum("jup,oupq->oujq", Cl.conj(), M, optimize=True)
-        LL = np.real(np.einsum("oujq,iuq->oji", U, Cl, optimize=True))
-        gl = np.real(np.einsum("jup,oup->oj", Cl.conj(), N, optimize=True))
-        for o in range(ny):
-            sl = slice(ng + o * nl, ng + (o + 1) * nl)
-            JTJ[sl, sl] = LL[o]
-        g[ng:] = gl.ravel()
-        return JTJ, g, cost
+            # the active coefficients of input u (same order as act): (o, a, p)
+            Cu = np.concatenate([Cp[:n_pole, :, u], cR, Cp[n_pole:, :, u]])
+            Cu = np.ascontiguousarray(Cu.transpose(1, 0, 2))
+            Tu = np.matmul(Cu, M[:, u])                                       # (o, a, q)
+            GG[np.ix_(act, act)] += (Tu.transpose(1, 0, 2).reshape(act.size, -1)
+                                     @ Cu.transpose(0, 2, 1).reshape(-1, act.size))
+            g[act] += Cu.transpose(1, 0, 2).reshape(act.size, -1) @ N[:, u, :].reshape(-1)
+            Clu = np.ascontiguousarray(Cl[:, u, :])                            # (j, q)
+            GL[act] += (Tu @ Clu.T).transpose(1, 0, 2)
+            LL += np.matmul(Clu, M[:, u]) @ Clu.T           # local-local, block diagonal
+        g[ng:] = np.einsum("jup,oup->oj", Cl, N, optimize=True).ravel()
+        return _Arrow(GG, GL.reshape(ng, ny * nl), LL), g, cost
 
 
 # -------------------------------------------------------------------------- helpers
+def _wsum(W2: np.ndarray, r: np.ndarray) -> float:
+    """``sum W2 |r|^2`` in one pass (``r`` viewed as interleaved real and imaginary parts)."""
+    rv = np.ascontiguousarray(r).view(float).reshape(-1, 2)
+    return float(np.ravel(W2) @ np.einsum("ij,ij->i", rv, rv))
+
+
 def _weights(frf: FrequencyResponse, H: np.ndarray, sel: np.ndarray, weights: str) -> np.ndarray:
     if weights == "relative":
         mag = np.abs(H)
@@ -534,7 +667,11 @@ def _find_poles(freq: np.ndarray, H: np.ndarray, nf: int) -> tuple[np.ndarray, n
     peaks closer than 1.5 % in frequency are
     one resonance. The ``nf`` most prominent resonances are kept.
     """
-    sv_all = np.linalg.svd(H, compute_uv=False)
+    # singular values from the eigenvalues of the smaller Gram matrix H^H H or H H^H
+    # (only the largest three are used, far above the squaring's rounding level)
+    G = np.conj(np.swapaxes(H, 1, 2)) @ H if H.shape[2] <= H.shape[1] \
+        else H @ np.conj(np.swapaxes(H, 1, 2))
+    sv_all = np.sqrt(np.maximum(np.linalg.eigvalsh(G)[:, ::-1], 0.0))
     cand = []
     for j in range(min(3, sv_all.shape[1])):
         dbj = 20 * np.log10(np.maximum(sv_all[:, j], 1e-300))
@@ -576,6 +713,52 @@ def _find_poles(freq: np.ndarray, H: np.ndarray, nf: int) -> tuple[np.ndarray, n
         fpk.append(fk)
         zeta.append(z)
     return 2 * np.pi * np.asarray(fpk), np.asarray(zeta)
+
+
+def _informative_lines(freq: np.ndarray, wf: np.ndarray, zeta: np.ndarray,
+                       w_upper: float | None = None, halfwidths: float = 3.0,
+                       per_halfwidth: int = 4, decimate: int = 8
+                       ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Lines for the first Levenberg-Marquardt stage and their quadrature weights.
+
+    The frequency and damping of a lightly damped mode are determined by the lines
+    within a few half-power half-bandwidths ``zeta_i omega_i`` of its resonance, where
+    the response changes on that scale; elsewhere the model is smooth in frequency.
+    A sum over lines is approximated by a subset, each kept line weighted by the
+    number of lines it stands for (rectangle rule): within ``halfwidths``
+    half-bandwidths of a start pole the spacing is at most
+    ``zeta_i omega_i / per_halfwidth`` (every line if the grid is coarser), elsewhere
+    every ``decimate``-th line; the band edges are kept, and with ``w_upper`` (the
+    lowest pseudo-mode start above the band, rad/s) every line within its distance
+    below the top of the band, where the weakly determined upper residual is
+    seen (decimating them leaves its pseudo-modes far from where all lines put
+    them, and the approach along that nonlinear valley is slow). The fit on these lines
+    reaches the neighbourhood of the minimum at a fraction of the cost; the final
+    iterations use every line. Returns ``None`` when the selection would not be much
+    smaller than the band.
+    """
+    n = freq.size
+    f = 2 * np.pi * freq
+    df = float(np.median(np.diff(f))) if n > 1 else 0.0
+    stride = np.full(n, decimate)
+    for w, z in zip(wf, zeta, strict=True):
+        near = np.abs(f - w) <= max(halfwidths * z * w, 3 * df)
+        local = max(1, int(z * w / per_halfwidth / df)) if df > 0 else 1
+        stride[near] = np.minimum(stride[near], local)
+    if w_upper is not None:
+        stride[f >= f[-1] - (w_upper - f[-1])] = 1
+    idx, mult = [], []
+    k = 0
+    while k < n - 1:
+        step = int(min(stride[k], n - 1 - k))
+        idx.append(k)
+        mult.append(step)
+        k += step
+    idx.append(n - 1)       # the top line (the pseudo-modes are constrained above it)
+    mult.append(1)
+    if len(idx) > 0.5 * n:
+        return None
+    return np.asarray(idx), np.asarray(mult, float)
 
 
 def _init_from(init: Any, nf: int) -> tuple[np.ndarray, np.ndarray]:
@@ -635,8 +818,11 @@ def _lsfd(prob: _Problem, wf: np.ndarray, zeta: np.ndarray, Lr: np.ndarray,
     B = np.hstack(cols)
     npb = B.shape[1]
     W2c = prob.W2.reshape(w.size, -1)
-    BB = B.conj()[:, :, None] * B[:, None, :]
-    M = np.real(np.tensordot(W2c, BB, axes=(0, 0)))              # (c, p, q)
+    # real parts of the moments only (the residues are real), upper triangle
+    iu = np.triu_indices(npb)
+    BB = B.real[:, iu[0]] * B.real[:, iu[1]] + B.imag[:, iu[0]] * B.imag[:, iu[1]]
+    M = np.zeros((W2c.shape[1], npb, npb))
+    M[:, iu[0], iu[1]] = M[:, iu[1], iu[0]] = W2c.T @ BB         # (c, p, q)
     N = np.real(B.conj().T @ (W2c * prob.H.reshape(w.size, -1))).T
     scale = np.sqrt(np.maximum(np.einsum("cpp->cp", M), 1e-300))
     Ms = M / scale[:, :, None] / scale[:, None, :] + 1e-12 * np.eye(npb)
@@ -678,58 +864,121 @@ def _balance(st: _State) -> None:
             st.R[-st.wf.size + i] /= c
 
 
-def _solve_arrow(A: np.ndarray, B: np.ndarray, ng: int, ny: int, nl: int) -> np.ndarray:
-    """Solve ``A X = B`` for the block-arrow normal matrix (global + per-output blocks).
+def _solve_arrow(A: _Arrow, B: np.ndarray, ng: int, ny: int, nl: int,
+                 lam: float = 0.0) -> np.ndarray:
+    """Solve ``(A + lam I) X = B`` for the block-arrow normal matrix (global + per-output).
 
     The per-output blocks are eliminated (Schur complement): that is the variable
     projection of the output-local parameters, at a cost linear in ``n_out``.
     """
-    Agg = A[:ng, :ng]
-    Agl = A[:ng, ng:].reshape(ng, ny, nl).transpose(1, 0, 2)          # (o, g, l)
-    All = np.stack([A[ng + o * nl:ng + (o + 1) * nl, ng + o * nl:ng + (o + 1) * nl]
-                    for o in range(ny)])                                # (o, l, l)
+    Agg = A.G + lam * np.eye(ng)
+    Agl = A.C.reshape(ng, ny, nl).transpose(1, 0, 2)                   # (o, g, l)
+    All = A.L + lam * np.eye(nl)                                        # (o, l, l)
     Bg, Bl = B[:ng], B[ng:].reshape(ny, nl, -1)                         # (g, k), (o, l, k)
     rhs = np.concatenate([Agl.transpose(0, 2, 1), Bl], axis=2)          # (o, l, g + k)
     X = np.linalg.solve(All, rhs)
     Y, Z = X[:, :, :ng], X[:, :, ng:]
-    S = Agg - np.einsum("ogl,olh->gh", Agl, Y)
-    xg = np.linalg.solve(S, Bg - np.einsum("ogl,olk->gk", Agl, Z))
-    xl = Z - np.einsum("olg,gk->olk", Y, xg)
+    Agl2 = A.C                                                          # (g, o l)
+    S = Agg - Agl2 @ Y.reshape(ny * nl, ng)
+    xg = np.linalg.solve(S, Bg - Agl2 @ Z.reshape(ny * nl, -1))
+    xl = Z - Y @ xg
     return np.vstack([xg, xl.reshape(ny * nl, -1)])
 
 
+# Noise-floor stopping rule of the Levenberg-Marquardt iteration (see _levenberg_marquardt):
+# the remaining Gauss-Newton step must be shorter than this fraction of the statistical
+# uncertainty of the estimate, measured in the metric of J^T W J.
+_STEP_TOL = 0.1
+# the same for weights="none" (see fit_modal: the noise estimate does not apply there)
+_STEP_TOL_UNWEIGHTED = 1e-4
+# Directions whose curvature in the Marquardt-scaled J^T W J is below this (relative to the
+# unit diagonal) have a standard deviation over 1000 times that of a single parameter:
+# the data do not determine them (e.g. two upper-residual pseudo-modes that merge), and
+# the stopping rule measures the remaining step in the determined directions only.
+_UNRESOLVED = 1e-6
+
+
+def _lm_step(A: _Arrow, gs: np.ndarray, Z: np.ndarray, lam: float,
+             prob: _Problem) -> tuple[np.ndarray, float]:
+    """Damped step ``(A + lam I + Z Z^T)^{-1} gs`` and its predicted cost decrease.
+
+    The gauge penalty ``Z Z^T`` is applied by the Woodbury identity so that the
+    block-arrow structure of ``A`` (variable projection of the outputs) is kept.
+    """
+    X = _solve_arrow(A, np.column_stack([gs, Z]), prob.n_glob, prob.ny, prob.n_loc, lam)
+    step, KZ = X[:, 0], X[:, 1:]
+    if Z.shape[1]:
+        step = step - KZ @ np.linalg.solve(np.eye(Z.shape[1]) + Z.T @ KZ, Z.T @ step)
+    if not np.all(np.isfinite(step)):
+        raise np.linalg.LinAlgError("non-finite step")
+    pred = float(2 * step @ gs - step @ A.matvec(step) - np.sum((Z.T @ step) ** 2))
+    return step, pred
+
+
 def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
-                         ftol: float = 1e-7) -> tuple[_State, int, bool, float]:
-    """Bounded Levenberg-Marquardt with Marquardt (diagonal) scaling."""
+                         step_tol: float = _STEP_TOL, unresolved: float = _UNRESOLVED
+                         ) -> tuple[_State, int, bool, float]:
+    """Bounded Levenberg-Marquardt with Marquardt (diagonal) scaling.
+
+    Damping as in Madsen, Nielsen & Tingleff (2004), with the initial
+    ``lambda = 1e-6`` they recommend when the start is believed close to the
+    minimum (here: the LSFD start on CMIF poles); after an accepted step ``lambda``
+    shrinks tenfold when the gain ratio exceeds 0.5 (Marquardt's factor) and follows
+    Nielsen's rule otherwise; it doubles progressively on rejection.
+
+    Stopping rule at the noise floor: with ``p`` identifiable parameters (gauge
+    directions excluded), ``nu = n_residuals - p`` degrees of freedom and the
+    residual variance estimate ``sigma^2 = cost / nu``, the estimate's error ``e``
+    has ``E[e^T J^T W J e] = p sigma^2``. The iteration has converged when the
+    Gauss-Newton step from the current point (whose length in that metric is its
+    predicted cost decrease) is shorter than ``step_tol`` times that statistical
+    error, ``pred <= step_tol^2 p cost / nu``: further steps would move the
+    parameters by a small fraction of their standard deviation. For noise-free
+    data ``cost`` is the model error itself and the rule asks for a relative cost
+    decrease below ``step_tol^2 p / nu``, i.e. the rounding floor. The step is
+    measured with the damping ``unresolved`` (default ``_UNRESOLVED``): directions
+    the data leave undetermined (scaled curvature below ``1e-6``) do not count. A
+    step that no damping can make decrease the cost also ends the iteration (a
+    local minimum).
+
+    References
+    ----------
+    K. Madsen, H. B. Nielsen, O. Tingleff, "Methods for non-linear least squares
+    problems", 2nd ed., IMM, DTU, 2004, sec. 3.2.
+    """
     st = st.copy()
     _balance(st)
     x = prob.pack(st)
     JTJ, g, cost = prob.normal_equations(st)
-    lam_lm, nu_lm = 1e-3, 2.0
+    lam_lm, nu_lm = 1e-6, 2.0
     converged = False
     it = 0
-    small = 0
+    n_res = 2 * prob.H.size
     while it < max_iter:
         it += 1
-        d = np.sqrt(np.maximum(np.diag(JTJ), 1e-30 * max(np.diag(JTJ).max(), 1e-300)))
-        A = JTJ / d[:, None] / d[None, :]
+        dj = JTJ.diag()
+        d = np.sqrt(np.maximum(dj, 1e-30 * max(dj.max(), 1e-300)))
+        A = JTJ       # scaled in place: A = D^-1 JTJ D^-1 (JTJ is not needed afterwards)
+        A.scale(1 / d)
         gs = g / d
         Z = prob.gauge(st) * d[:, None]
         # suppress steps along the scale ambiguities (g @ Z = 0 for modal damping) with a
         # penalty 1e3 Z Z^T, applied by the Woodbury identity to keep the arrow structure
         Z *= np.sqrt(1e3) / np.maximum(np.linalg.norm(Z, axis=0), 1e-300)
+        p_eff = prob.n_par - Z.shape[1]
+        floor = step_tol ** 2 * p_eff * cost / max(n_res - p_eff, 1)
         accepted = False
-        for _ in range(30):
+        for k in range(30):
             try:
-                Ad = A + lam_lm * np.eye(A.shape[0])
-                X = _solve_arrow(Ad, np.column_stack([gs, Z]), prob.n_glob, prob.ny,
-                                 prob.n_loc)
-                step, KZ = X[:, 0], X[:, 1:]
-                if Z.shape[1]:
-                    step = step - KZ @ np.linalg.solve(np.eye(Z.shape[1]) + Z.T @ KZ,
-                                                       Z.T @ step)
-                if not np.all(np.isfinite(step)):
-                    raise np.linalg.LinAlgError("non-finite step")
+                step, pred = _lm_step(A, gs, Z, lam_lm, prob)
+                if k == 0 and pred <= floor:
+                    # a damped step underestimates the Gauss-Newton step: check the step
+                    # with the damping _UNRESOLVED (the predicted decrease falls with the
+                    # damping, so a smaller lambda already bounds it)
+                    converged = lam_lm <= unresolved or \
+                        _lm_step(A, gs, Z, unresolved, prob)[1] <= floor
+                    if converged:
+                        break   # at the noise floor: the negligible step need not be taken
             except np.linalg.LinAlgError:
                 lam_lm *= nu_lm
                 nu_lm *= 2
@@ -744,27 +993,30 @@ def _levenberg_marquardt(prob: _Problem, st: _State, max_iter: int,
                 ok = np.linalg.eigvalsh(trial.Dm).min() >= 0
             elif ok:
                 ok = np.all(np.diag(trial.Dm) >= 0)
-            c_new = prob.cost(trial) if ok else np.inf
-            pred = float(2 * step @ gs - step @ (A @ step) - np.sum((Z.T @ step) ** 2))
+            r_new, c_new = prob.residual(trial) if ok else (None, np.inf)
             rho = (cost - c_new) / pred if pred > 0 else -1.0
             if ok and c_new < cost:
                 accepted = True
-                lam_lm *= max(1 / 3, 1 - (2 * rho - 1) ** 3) if rho > 0 else 1.0
+                # Nielsen's update, but a tenth (Marquardt's factor) when the quadratic
+                # model predicted well: weakly determined directions (the upper-residual
+                # pseudo-modes) then converge without a damping-limited crawl
+                lam_lm *= (0.1 if rho > 0.5 else max(1 / 3, 1 - (2 * rho - 1) ** 3)) \
+                    if rho > 0 else 1.0
                 nu_lm = 2.0
                 break
             lam_lm *= nu_lm
             nu_lm *= 2
         if not accepted:
-            converged = True  # no decrease possible: at a (local) minimum
+            converged = True  # at the noise floor, or no decrease possible: a local minimum
             break
         rel = (cost - c_new) / max(cost, 1e-300)
         st = trial
         x = prob.pack(st)
-        JTJ, g, cost = prob.normal_equations(st)
-        small = small + 1 if rel < ftol else 0
-        if small >= 2 or rel < 1e-14:
+        if rel < 1e-14:
+            cost = c_new
             converged = True
             break
+        JTJ, g, cost = prob.normal_equations(st, r_new)
     return st, it, converged, cost
 
 
@@ -791,7 +1043,8 @@ def fit_modal(
     optional upper residual) by structured weighted least squares: start values
     from CMIF peaks and an LSFD fit, then Levenberg-Marquardt on all parameters
     with the output-local ones (``L_hat`` rows, residual rows) eliminated as in
-    variable projection (Golub & Pereyra 1973). See the module docstring for the
+    variable projection (Golub & Pereyra 1973), first on the lines that carry the
+    pole information, then on all lines until the noise floor. See the module docstring for the
     algorithm and the normalisation of the modes.
 
     Parameters
@@ -814,7 +1067,9 @@ def fit_modal(
         ``frf.output_xy`` (only their ``R`` rows are estimated). ``"free"``: rigid
         shapes estimated too (normalised by an SVD of the rigid residue).
     weights : {"relative", "variance", "none"}
-        Per-entry weights: ``1/|H|``, ``1/sqrt(variance)`` or none.
+        Per-entry weights: ``1/|H|``, ``1/sqrt(variance)`` or none. Unweighted
+        residuals do not whiten FRF noise, so the noise-floor stopping rule then asks
+        for a remaining step 1000 times shorter and every line is used throughout.
     freq_range : (float, float), optional
         Band in Hz to fit (default: all lines).
     init : ModalModel or dict, optional
@@ -832,7 +1087,8 @@ def fit_modal(
         Number of pseudo-modes for ``residual="pseudo-mode"`` (default 2). In the
         viscous stage their poles are kept from the modal stage.
     max_iter : int
-        Cap on Levenberg-Marquardt iterations per stage.
+        Cap on Levenberg-Marquardt iterations per stage (line subset, all lines and,
+        for ``damping="viscous"``, the viscous stage).
 
     Returns
     -------
@@ -848,7 +1104,8 @@ def fit_modal(
     Warns
     -----
     RuntimeWarning
-        If the iteration did not converge (with a hint on what to try).
+        If the iteration did not reach the noise floor within ``max_iter`` iterations
+        (with a hint on what to try).
     """
     if not isinstance(frf, FrequencyResponse):
         raise fail("frf", "a FrequencyResponse", type(frf).__name__)
@@ -927,16 +1184,80 @@ def fit_modal(
     wu0 = w_top * (1.05 + 0.1 * np.arange(n_pm))
     pm0 = np.column_stack([wu0, 2 * 0.01 * wu0]).reshape(n_pm, 2)
     st = _lsfd(prob, wf0, z0, Lr0, free_rigid=prob.free_rigid, pm=pm0)
-    st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter)
+    # The noise-floor rule estimates one noise variance from the weighted residual, valid
+    # when the weights whiten the noise ("variance"; "relative" for noise proportional to
+    # |H|). Unweighted residuals are dominated by the noise of the large low-frequency
+    # response while the resonances are measured far more precisely: their statistical
+    # error would be overstated, so the step must be far shorter, and the full
+    # Gauss-Newton step counts. Their sum is also dominated by the lowest lines, where
+    # the 1/omega^2 response varies fastest relative to itself: no line subset stands
+    # for it.
+    unweighted = weights == "none"
+    tol, unres = (_STEP_TOL_UNWEIGHTED, 0.0) if unweighted else (_STEP_TOL, _UNRESOLVED)
+    coarse = None if unweighted else \
+        _informative_lines(freq, wf0, z0, w_upper=wu0.min() if n_pm else None)
+    if coarse is not None:
+        # approach the minimum on the lines that carry the pole information (and a
+        # quadrature-weighted sample of the rest), then finish on all lines
+        idx, mult = coarse
+        sub = _Problem(freq[idx], H[idx], W2[idx] * mult[:, None, None], nr, nf,
+                       viscous=False, free_rigid=prob.free_rigid, use_res=prob.use_res,
+                       n_pm=n_pm)
+        # its minimum lies about one statistical error (step_tol = 1) from the full one:
+        # iterating it more precisely than that would be wasted; but its steps are cheap,
+        # so it follows the weakly determined directions too (unresolved = 0: the full
+        # Gauss-Newton step), where the iteration is slow and nonlinear
+        st = _levenberg_marquardt(sub, st, max_iter, step_tol=10 * tol, unresolved=0.0)[0]
+    st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter, step_tol=tol,
+                                                 unresolved=unres)
     if damping == "viscous" and nf:
         prob = _Problem(freq, H, W2, nr, nf, viscous=True, free_rigid=prob.free_rigid,
                         use_res=prob.use_res, n_pm=n_pm, free_pm=False)
-        st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter)
+        st, iters, conv, cost = _levenberg_marquardt(prob, st, max_iter, step_tol=tol)
     if not conv:
         warnings.warn(f"fit_modal: Levenberg-Marquardt did not converge in {max_iter} "
                       "iterations; try a larger max_iter, a narrower freq_range around the "
                       "resonances, or start values via init=", RuntimeWarning, stacklevel=2)
     return _finish(prob, st, frf, iters, conv, cost, ctr, weights, sel, affine)
+
+
+def _mode_energies(prob: _Problem, st: _State, r: np.ndarray,
+                   Hfit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per mode ``i``: ``sum W2 |t_i|^2`` and ``sum W2 |r + t_i|^2`` of its FRF term ``t_i``.
+
+    Rigid modes and modally damped flexible ones contribute rank-one terms
+    ``t_i = g_i(omega) l_i r_i^T`` (``g_i = -1/omega^2`` or
+    ``1/(omega_i^2 - omega^2 + j omega d_i)``), so both sums reduce to weighted
+    products with ``l_i`` and ``r_i`` without forming ``t_i``:
+    ``sum W2 |t_i|^2 = sum_k |g_i|^2 (l_i^2)^T W2_k (r_i^2)`` and
+    ``sum W2 |r + t_i|^2 = sum W2 |r|^2 + 2 Re sum_k g_i l_i^T (W2 conj(r))_k r_i
+    + sum W2 |t_i|^2``. With coupled (viscous) damping a mode also shapes the others'
+    response and its term is the difference of two model evaluations.
+    """
+    nr, nf = prob.nr, prob.nf
+    W2, w = prob.W2, prob.w
+    nk, ny, nu = W2.shape
+    err = float(np.sum(W2 * (r.real ** 2 + r.imag ** 2)))
+    if prob.viscous:
+        en, err_wo = np.zeros(nr + nf), np.zeros(nr + nf)
+        for i in range(nr + nf):
+            s2 = st.copy()
+            s2.R[i] = 0.0
+            if i >= nr:
+                s2.Lf[:, i - nr] = 0.0
+            t = Hfit - prob.predict(s2)
+            en[i] = np.sum(W2 * np.abs(t) ** 2)
+            err_wo[i] = np.sum(W2 * np.abs(r + t) ** 2)
+        return en, err_wo
+    L = np.hstack([st.Lr, st.Lf])                                   # (ny, n_modes)
+    G = np.column_stack([np.repeat((-1.0 / w ** 2)[:, None], nr, axis=1) + 0j,
+                         1.0 / (st.wf[None, :] ** 2 - w[:, None] ** 2
+                                + 1j * w[:, None] * np.diag(st.Dm)[None, :])])
+    Y = (W2.reshape(nk * ny, nu) @ (st.R ** 2).T).reshape(nk, ny, -1)
+    en = np.sum(np.abs(G) ** 2 * np.sum(Y * (L ** 2)[None], axis=1), axis=0)
+    X = ((W2 * r).reshape(nk * ny, nu) @ st.R.T.astype(complex)).reshape(nk, ny, -1)
+    cross = np.real(np.sum(G * np.conj(np.einsum("koi,oi->ki", X, L)), axis=0))
+    return en, err + 2 * cross + en
 
 
 def _normalise(prob: _Problem, st: _State, affine: bool) -> _State:
@@ -995,32 +1316,29 @@ def _finish(prob: _Problem, st: _State, frf: FrequencyResponse, iters: int, conv
     Hfit = prob.predict(st)
     r = prob.H - Hfit
     W2 = prob.W2
-    err2 = W2 * np.abs(r) ** 2
-    ref2 = W2 * np.abs(prob.H) ** 2
-    error = float(np.sqrt(err2.sum() / ref2.sum()))
-    ch_err = np.sqrt(err2.sum(0) / ref2.sum(0))
+    rv = r.view(float).reshape(*r.shape, 2)
+    r2 = np.einsum("koux,koux->kou", rv, rv)
+    err_ch = np.einsum("kou,kou->ou", W2, r2)
+    Hv = np.ascontiguousarray(prob.H).view(float).reshape(*r.shape, 2)
+    ref_ch = np.einsum("kou,koux,koux->ou", W2, Hv, Hv)
+    ref_sum = float(ref_ch.sum())
+    error = float(np.sqrt(err_ch.sum() / ref_sum))
+    ch_err = np.sqrt(err_ch / ref_ch)
     noise_ratio = None
     if frf.variance is not None:
-        v = np.asarray(frf.variance)[sel]
+        v = np.asarray(frf.variance)
+        v = v if sel.size == v.shape[0] else v[sel]
         pos = v > 0
-        if np.any(pos):
-            noise_ratio = float(np.sqrt(np.mean(np.abs(r[pos]) ** 2 / v[pos])))
+        if np.all(pos):
+            noise_ratio = float(np.sqrt(np.mean(r2 / v)))
+        elif np.any(pos):
+            noise_ratio = float(np.sqrt(np.mean(r2[pos] / v[pos])))
     # per-mode table: remove one mode's term
     rows = []
-    terms = []
-    for i in range(nr + nf):
-        s2 = st.copy()
-        if i < nr:
-            s2.R[i] = 0.0
-        else:
-            s2.R[i] = 0.0
-            s2.Lf[:, i - nr] = 0.0
-        Hi = Hfit - prob.predict(s2)
-        terms.append(Hi)
-    en = np.array([float(np.sum(W2 * np.abs(t) ** 2)) for t in terms])
+    en, err_wo = _mode_energies(prob, st, r, Hfit)
     en_share = en / en.sum() if en.sum() > 0 else en
-    for i, t in enumerate(terms):
-        e_wo = float(np.sqrt(np.sum(W2 * np.abs(r + t) ** 2) / ref2.sum()))
+    for i in range(nr + nf):
+        e_wo = float(np.sqrt(err_wo[i] / ref_sum))
         rig = i < nr
         rows.append(ModeFit(mode=i, kind="rigid" if rig else "flexible",
                             freq_hz=0.0 if rig else float(st.wf[i - nr] / (2 * np.pi)),
