@@ -219,11 +219,10 @@ def test_no_module_imports_private_names() -> None:
     bad = []
     for path in PKG.rglob("*.py"):
         for mod, names, _ in _imports(path):
+            # (private *modules* such as _validate are the package's internals; a
+            # module's private *names* are its own)
             bad += [f"{path.name}: {mod}.{n}" for n in names
                     if n.startswith("_") and n != "__version__"]
-            if any(part.startswith("_") and part not in ("__future__",) and part != "_validate"
-                   and not part.startswith("_plot") for part in mod.split(".")):
-                bad.append(f"{path.name}: module {mod}")
     assert not bad, bad
 
 

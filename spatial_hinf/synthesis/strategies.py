@@ -312,14 +312,8 @@ def _df(pt: Partition, opts: SynthesisOptions) -> bool:
     return opts.structure == "auto" and disturbance_feedforward(pt) is not None
 
 
-def _general(pt: Partition, opts: SynthesisOptions) -> bool:
-    """The two-matrix elimination LMIs apply unless the plant is disturbance feedforward
-    (then their ``S`` is unbounded at the optimum, and the one-matrix LMI is exact)."""
-    return not _df(pt, opts)
-
-
 def _lmi_domain(which: str) -> Callable[[Partition, SynthesisOptions], bool]:
-    return lambda pt, opts: opts.domain in ("auto", which) and _general(pt, opts)
+    return lambda pt, opts: opts.domain in ("auto", which)
 
 
 #: The strategies, in the order they are tried (``hinfsyn`` runs the rows of its method).
@@ -347,10 +341,9 @@ STRATEGIES: tuple[Strategy, ...] = (
              lambda pt, o: pt.discrete and _lmi_domain("discrete")(pt, o), _lmi_general,
              "discrete plant, LMIs in discrete time"),
     Strategy("lmi-tustin", "lmi", "tustin",
-             lambda pt, o: o.domain != "continuous" and _regular(pt, o) and _general(pt, o),
-             _lmi_general, "singular continuous plant, LMIs on its regular Tustin image"),
-    Strategy("lmi-continuous", "lmi", "native", lambda pt, o: not pt.discrete and _general(pt, o),
-             _lmi_general, "continuous plant"),
+             lambda pt, o: o.domain != "continuous" and _regular(pt, o), _lmi_general, "singular continuous plant, LMIs on its regular Tustin image"),
+    Strategy("lmi-continuous", "lmi", "native", lambda pt, o: not pt.discrete, _lmi_general,
+             "continuous plant"),
 )
 
 
