@@ -341,7 +341,8 @@ STRATEGIES: tuple[Strategy, ...] = (
              lambda pt, o: pt.discrete and _lmi_domain("discrete")(pt, o), _lmi_general,
              "discrete plant, LMIs in discrete time"),
     Strategy("lmi-tustin", "lmi", "tustin",
-             lambda pt, o: o.domain != "continuous" and _regular(pt, o), _lmi_general, "singular continuous plant, LMIs on its regular Tustin image"),
+             lambda pt, o: o.domain != "continuous" and _regular(pt, o), _lmi_general,
+             "singular continuous plant, LMIs on its regular Tustin image"),
     Strategy("lmi-continuous", "lmi", "native", lambda pt, o: not pt.discrete, _lmi_general,
              "continuous plant"),
 )
