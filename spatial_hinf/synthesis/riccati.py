@@ -144,7 +144,22 @@ def continuous_level(pt: Partition, g: float, d_bound: float, psd_rtol: float):
     rho = float(np.max(np.abs(np.linalg.eigvals(x @ y)))) if n else 0.0
     if rho >= g2 * (1 - 1e-12):
         return None, "rho(XY) >= gamma^2", True
-    # central controller (ZDG 17.x): F, L and the D^ blocks
+    return _central_controller(pt, g, x, y, r, rt)
+
+
+def _central_controller(pt: Partition, g: float, x: np.ndarray, y: np.ndarray,
+                        r: np.ndarray, rt: np.ndarray):
+    """The central controller of ZDG Thm 17.1 at an admissible level (``F``, ``L`` and the
+    ``D^`` blocks; normalised plant), as :func:`continuous_level` returns it."""
+    m1, m2, p1, p2 = pt.dims
+    n = pt.n
+    a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2
+    d11 = pt.D11
+    g2 = g * g
+    b = np.hstack([b1, b2])
+    c = np.vstack([c1, c2])
+    d1d = np.hstack([d11, pt.D12])
+    dd1 = np.vstack([d11, pt.D21])
     f = -np.linalg.solve(r, d1d.T @ c1 + b.T @ x)
     lg = -np.linalg.solve(rt, dd1 @ b1.T + c @ y).T
     a1, b1n = p1 - m2, m1 - p2
