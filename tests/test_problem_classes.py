@@ -42,12 +42,6 @@ def reference() -> dict:
     return json.loads((DATA_DIR / "reference_gammas.json").read_text())
 
 
-def _is_marginal_image(case: Case) -> bool:
-    """The bilinear image at p = 1e-6: the weight's pole lands 1e-10 inside the unit circle,
-    within the 1e-9 band that ``check_assumptions`` counts as on it."""
-    return case.family == "mixed_sensitivity_discrete" and case.params["p"] <= 1e-6
-
-
 @pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
 def test_sizes(case: Case) -> None:
     P, nmeas, ncon = case.build()
@@ -60,12 +54,11 @@ def test_sizes(case: Case) -> None:
     assert P.dt == (TS if case.family == "mixed_sensitivity_discrete" else 0)
 
 
-@pytest.mark.parametrize("case", [
-    pytest.param(c, marks=pytest.mark.xfail(
-        strict=False, reason="the weight's mode (not seen by y) lies 1e-10 inside the unit "
-        "circle, within check_assumptions' 1e-9 band")) if _is_marginal_image(c) else c
-    for c in CASES], ids=lambda c: c.name)
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
 def test_assumptions_hold(case: Case) -> None:
+    """Every case passes check_assumptions; a discrete plant's poles are judged as their
+    bilinear images (the weight's pole 1e-10 inside the unit circle at p = 1e-6 is the
+    continuous pole at -1e-6, stable)."""
     P, nmeas, ncon = case.build()
     assert not check_assumptions(P, nmeas, ncon).failures
 
