@@ -43,6 +43,8 @@ __all__ = [
     "bilinear_c2d",
     "bilinear_scale",
     "balance_scaling",
+    "d22_loop_shift",
+    "strictly_stable",
     "balance_states",
     "controller_to",
     "dc_gain",
@@ -96,6 +98,24 @@ def eig_bound(ev: np.ndarray, discrete: bool) -> float:
     if ev.size == 0:
         return 0.0 if discrete else -np.inf
     return float(np.max(np.abs(ev)) if discrete else np.max(ev.real))
+
+
+def strictly_stable(ev: np.ndarray, dt: Any, rtol: float = 1e-9) -> bool:
+    """All eigenvalues strictly stable with a relative margin, in continuous-time terms.
+
+    Continuous: ``Re s < -rtol max(1, |s|)``. Discrete: the same test on the exact bilinear
+    images ``s = (2/Ts)(z - 1)/(z + 1)``, so that a pole is judged alike in both domains
+    (a weight's pole at ``s = -1e-6`` lies 5e-11 inside the unit circle at 10 kHz, closer
+    than any margin on ``|z|`` of the continuous test's size).
+    """
+    ev = np.asarray(ev, dtype=complex)
+    if ev.size == 0:
+        return True
+    if dt not in (0, None, False):
+        if np.any(np.abs(ev) >= 1.0) or np.any(np.abs(ev + 1.0) == 0.0):
+            return False
+        ev = bilinear_scale(dt) * (ev - 1.0) / (ev + 1.0)
+    return bool(np.all(ev.real < -rtol * np.maximum(1.0, np.abs(ev))))
 
 
 @dataclass(frozen=True)
@@ -445,3 +465,15 @@ def p11_peak(S: control.StateSpace, nw: int, nz: int, npts: int = 400) -> float:
                           np.broadcast_to(b[:, :nw].astype(complex), (npts, n, nw)))
     g = c[:nz] @ res + d[:nz, :nw]
     return float(np.linalg.norm(g, 2, axis=(1, 2)).max())
+
+
+def d22_loop_shift(k: tuple, d22: np.ndarray) -> tuple:
+    """``K (I + D22 K)^{-1}`` in state space: the controller for ``D22`` of one designed for
+    ``D22 = 0`` (and, with ``-D22``, back). ``F_l`` of the two pairs is the same system
+    (Zhou, Doyle & Glover 1996, Sec. 17.2)."""
+    ak, bk, ck, dk = k
+    if not np.any(d22):
+        return k
+    e = np.linalg.inv(np.eye(dk.shape[0]) + dk @ d22)
+    return (ak - bk @ d22 @ e @ ck, bk @ (np.eye(d22.shape[0]) - d22 @ e @ dk), e @ ck,
+            e @ dk)

@@ -28,26 +28,14 @@ RTOL = 1e-4
 #: Cases where a method is documented to miss the 1e-4 target, with the reason.
 KNOWN: dict[tuple[str, str], str] = {
     ("mixed_sensitivity(k=2, p=1e-06)", "lmi"):
-        "the one-matrix LMI's controller reconstruction backs off 2e-4 above its optimum "
-        "(a weight pole 1e-7 of the plant's fastest from the imaginary axis)",
-    ("mixed_sensitivity_discrete(k=1, p=1e-06)", "lmi"):
-        "weight pole 5e-11 inside the unit circle at 10 kHz: the discrete LMI fails",
+        "the one-matrix LMI proves the optimum (lower bound within 1e-5) but its controller "
+        "reconstruction backs off 2e-4 above it (weight poles 1e-7 of the fastest pole from "
+        "the imaginary axis)",
     ("mixed_sensitivity_discrete(k=2, p=1e-05)", "lmi"):
-        "weight poles 5e-10 inside the unit circle: the reconstructed controller does not "
-        "certify on the discrete plant",
-    ("mixed_sensitivity_discrete(k=2, p=1e-05)", "riccati"):
-        "weight poles 5e-10 inside the unit circle: the discrete closed loop's norm is "
-        "evaluated to about 1e-4 only",
+        "weight poles 5e-10 inside the unit circle: the discrete one-matrix LMI's controller "
+        "reconstruction stalls 1.6e-3 above its proven optimum",
     ("mixed_sensitivity_discrete(k=2, p=1e-06)", "lmi"):
-        "weight poles 5e-11 inside the unit circle: the discrete LMI fails",
-    ("mixed_sensitivity_discrete(k=2, p=1e-06)", "riccati"):
-        "weight poles 5e-11 inside the unit circle: 4.6 % above the optimum",
-    ("mixed_sensitivity_discrete(k=2, p=0.0001)", "riccati"):
-        "weight poles 5e-9 inside the unit circle: the discrete closed loop's norm on the "
-        "plant differs by 3e-4 from the exactly reduced problem's (no certificate)",
-    ("mixed_sensitivity_discrete(k=2, p=0.0001)", "lmi"):
-        "weight poles 5e-9 inside the unit circle: the reconstructed controller does not "
-        "certify on the discrete plant",
+        "weight poles 5e-11 inside the unit circle: no LMI controller certifies",
 }
 
 

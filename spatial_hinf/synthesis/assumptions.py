@@ -22,7 +22,14 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ..lti import Partition, bilinear_d2c, bilinear_scale, partition, validate_plant
+from ..lti import (
+    Partition,
+    bilinear_d2c,
+    bilinear_scale,
+    partition,
+    strictly_stable,
+    validate_plant,
+)
 
 __all__ = ["AssumptionCheck", "AssumptionReport", "check_assumptions", "infeasibility_hint"]
 
@@ -95,30 +102,18 @@ class AssumptionReport:
         return "\n".join(lines)
 
 
-def _unstable(ev: np.ndarray, discrete: bool, scale: float = 2.0) -> np.ndarray:
-    """Eigenvalues in the closed unstable region, up to a margin of 1e-9 relative.
-
-    A discrete eigenvalue is judged as its exact bilinear image ``s = scale (z - 1)/(z + 1)``
-    (``scale = 2/Ts``) would be in continuous time: an integral-action weight's pole at
-    ``s = -1e-6`` lies 1e-10 inside the unit circle at 10 kHz, which a margin on ``|z|``
-    of the continuous test's size would call marginal.
-    """
-    tol = 1e-9
-    if discrete:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = scale * (ev - 1.0) / (ev + 1.0)
-        return ev[(np.abs(ev) >= 1.0) | ~np.isfinite(s)
-                  | (s.real >= -tol * np.maximum(1, np.abs(s)))]
-    return ev[ev.real >= -tol * np.maximum(1, abs(ev))]
+def _unstable(ev: np.ndarray, dt: object) -> np.ndarray:
+    """Eigenvalues that are not strictly stable (:func:`~spatial_hinf.lti.strictly_stable`:
+    a discrete eigenvalue is judged as its bilinear image)."""
+    return np.array([e for e in ev if not strictly_stable(np.array([e]), dt)], dtype=complex)
 
 
-def _pbh(a: np.ndarray, m: np.ndarray, discrete: bool, rows: bool,
-         scale_s: float = 2.0) -> list[tuple[complex, float]]:
+def _pbh(a: np.ndarray, m: np.ndarray, dt: object, rows: bool) -> list[tuple[complex, float]]:
     """Unstable eigenvalues at which ``[A - l I, M]`` (or ``[A - l I; M]``) loses rank."""
     n = a.shape[0]
     scale = max(1.0, float(np.linalg.norm(a, 2)), float(np.linalg.norm(m, 2)) if m.size else 0.0)
     bad = []
-    for lam in _unstable(np.linalg.eigvals(a), discrete, scale_s):
+    for lam in _unstable(np.linalg.eigvals(a), dt):
         blk = a - lam * np.eye(n)
         mat = np.vstack([blk, m]) if rows else np.hstack([blk, m])
         smin = float(np.linalg.svd(mat, compute_uv=False)[n - 1]) / scale
@@ -179,8 +174,7 @@ def _pbh_checks(pt: Partition) -> list[AssumptionCheck]:
     for name, m, rows, pair, what in (
             ("stabilisable", pt.B2, False, "(A, B2)", "stabilisable from u"),
             ("detectable", pt.C2, True, "(C2, A)", "detectable from y")):
-        bad = _pbh(pt.A, m, pt.discrete, rows=rows,
-                   scale_s=bilinear_scale(pt.dt) if pt.discrete else 2.0)
+        bad = _pbh(pt.A, m, pt.dt, rows=rows)
         checks.append(AssumptionCheck(
             name, not bad,
             (f"{pair} {name}: PBH rank full at every eigenvalue with " + region) if not bad

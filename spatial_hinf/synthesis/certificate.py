@@ -10,7 +10,17 @@ import control
 import numpy as np
 
 from ..errors import InputError
-from ..lti import Partition, eig_bound, lft, make_ss, partition, plant_copy_loop, ss_data
+from ..lti import (
+    Partition,
+    d22_loop_shift,
+    eig_bound,
+    lft,
+    make_ss,
+    partition,
+    plant_copy_loop,
+    ss_data,
+    strictly_stable,
+)
 from .norms import hinf_norm
 from .result import Certificate
 
@@ -35,11 +45,8 @@ def disturbance_feedforward(pt: Partition) -> np.ndarray | None:
     if m1 != p2 or m1 == 0 or np.any(pt.D22) or np.linalg.cond(pt.D21) > 1e8:
         return None
     di = np.linalg.inv(pt.D21)
-    if pt.n:
-        ev = np.linalg.eigvals(pt.A - pt.B1 @ di @ pt.C2)
-        margin = 1e-9 * (1.0 if pt.discrete else max(float(np.linalg.norm(pt.A, 2)), 1.0))
-        if eig_bound(ev, pt.discrete) >= (1.0 - margin if pt.discrete else -margin):
-            return None
+    if pt.n and not strictly_stable(np.linalg.eigvals(pt.A - pt.B1 @ di @ pt.C2), pt.dt):
+        return None
     return di
 
 
@@ -61,6 +68,15 @@ def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
     coordinates rounds at the level of a nearly exact tracking loop's norm.
     """
     pt = partition(P, nmeas, ncon)
+    if np.any(pt.D22) and disturbance_feedforward(pt.replace(D22=0 * pt.D22)) is not None:
+        # F_l(P, K) = F_l(P0, K0) with D22 = 0 and K0 = K (I - D22 K)^{-1}: certified on the
+        # disturbance-feedforward pair, K returned as the (snapped) K0 shifted back
+        p0 = pt.replace(D22=np.zeros_like(pt.D22)).to_ss()
+        k0 = make_ss(*d22_loop_shift(ss_data(K), -pt.D22), P.dt)
+        k0, _, cert = certify(p0, k0, nmeas, ncon, claimed, tol, max_pole_ratio, snap)
+        if cert.ok:
+            K = make_ss(*d22_loop_shift(ss_data(k0), pt.D22), P.dt)
+            return K, lft(P, K, nmeas, ncon), cert
     di = disturbance_feedforward(pt)
     if di is not None:
         bf = pt.B1 @ di

@@ -28,6 +28,7 @@ from ..lti import (
     bilinear_c2d,
     bilinear_d2c,
     controller_to,
+    d22_loop_shift,
     similarity,
 )
 
@@ -105,12 +106,7 @@ class RemoveD22(Reduction):
         return pt.replace(D22=np.zeros_like(pt.D22))
 
     def invert(self, k: Controller) -> Controller:
-        ak, bk, ck, dk = k
-        if not np.any(self.d22):
-            return k
-        e = np.linalg.inv(np.eye(dk.shape[0]) + dk @ self.d22)
-        return (ak - bk @ self.d22 @ e @ ck, bk @ (np.eye(self.d22.shape[0]) - self.d22 @ e @ dk),
-                e @ ck, e @ dk)
+        return d22_loop_shift(k, self.d22)
 
 
 class Bilinear(Reduction):
