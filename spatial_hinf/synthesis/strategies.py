@@ -205,34 +205,49 @@ def _predesign(pt: Partition, opts: SynthesisOptions):
     return res
 
 
-def _lmi_general(pt: Partition, opts: SynthesisOptions, tol: float):
-    """Elimination LMIs (Gahinet & Apkarian 1994) in ``pt``'s domain, posed in the
-    closed-loop Gramian coordinates of a coarse Riccati design, ``z`` scaled by its norm
-    (so the optimum is about one) and, in continuous time, frequencies by the largest
-    pole."""
-    chain = Chain()
-    pre = _predesign(pt, opts)
-    work = pt
-    g0 = 1.0
-    if pre is not None:
-        g0 = pre.norm
-        t = gramian_coordinates(pt, pre.controller)
-        if t is not None:
-            work = chain.apply(work, t)
-    work = chain.apply(work, ScaleZ(g0))
-    if not pt.discrete:
-        work = chain.apply(work, FrequencyScale())
-    out = lmi_continuous(work, solver=opts.solver, gamma_tol=tol, discrete=pt.discrete,
-                         structure="general")
-    return _lmi_answer(chain, out, opts)
+def _lmi_in(coordinates: str, one_matrix: bool) -> Callable[..., tuple]:
+    """An LMI solve posed in ``coordinates``: ``"gramian"`` (the closed-loop Gramians of a
+    coarse certified Riccati design equal and diagonal, so that the LMI's ``R`` and ``S``
+    are balanced), ``"riccati"`` (the full-information Riccati solution the identity, for
+    the one-matrix LMI) or ``"balanced"`` (the plant's own balanced states); ``z`` scaled
+    by the design's norm (an optimum of about one) and, in continuous time, frequencies by
+    the largest pole. ``one_matrix``: the disturbance-feedforward LMI (the output-feedback
+    optimum is the full-information one), else the elimination LMIs of Gahinet & Apkarian
+    (1994)."""
+
+    def solve(pt: Partition, opts: SynthesisOptions, tol: float) -> tuple:
+        chain = Chain()
+        pre = _predesign(pt, opts)
+        g0 = 1.0 if pre is None else pre.norm
+        work = pt
+        if coordinates == "gramian" and pre is not None:
+            t = gramian_coordinates(pt, pre.controller)
+            work = work if t is None else chain.apply(work, t)
+        work = chain.apply(work, ScaleZ(g0))
+        if coordinates == "riccati":
+            t = _x_coordinates(work, 1.0 + X_LEVEL)
+            work = work if t is None else chain.apply(work, t)
+        if one_matrix and pt.discrete:
+            out = lmi_df_discrete(work, disturbance_feedforward(pt), solver=opts.solver,
+                                  gamma_tol=tol)
+            return _lmi_answer(chain, out, opts)
+        if not pt.discrete:
+            work = chain.apply(work, FrequencyScale())
+        out = lmi_continuous(work, solver=opts.solver, gamma_tol=tol, discrete=pt.discrete,
+                             structure="auto" if one_matrix else "general")
+        return _lmi_answer(chain, out, opts)
+
+    return solve
 
 
 def _lmi_answer(chain: Chain, out: Any, opts: SynthesisOptions) -> tuple:
     """An LMI outcome in the units of the strategy's plant; the lower bound it justifies is
-    the elimination optimum less the solver's accuracy (:attr:`SynthesisOptions.lmi_bound_rtol`)."""
+    the elimination optimum less the solver's accuracy (``SynthesisOptions.lmi_bound_rtol``)."""
     f = chain.level_factor
     k = chain.invert((out.ak, out.bk, out.ck, out.dk))
-    low = out.gamma_opt * f * (1.0 - opts.lmi_bound_rtol)
+    # a bound only from an answer the solver calls optimal: "optimal_inaccurate" is a
+    # usable controller, but its objective value proves nothing
+    low = out.gamma_opt * f * (1.0 - opts.lmi_bound_rtol) if out.status == "optimal" else None
     return k, out.gamma * f, low, out.status, out.iterations, chain.names
 
 
@@ -257,27 +272,6 @@ def _x_coordinates(work: Partition, g: float) -> Congruence | None:
     lam, v = np.linalg.eigh(0.5 * (x + x.T))
     lam = np.maximum(lam, 0.0) + 1e-11 * max(float(lam[-1]), 1e-300)
     return Congruence(v / np.sqrt(lam), (v * np.sqrt(lam)).T)
-
-
-def _lmi_df(pt: Partition, opts: SynthesisOptions, tol: float):
-    """One-Lyapunov-matrix LMI of a disturbance-feedforward plant (the output-feedback
-    optimum is the full-information one; the second Lyapunov matrix of the elimination
-    LMIs would be unbounded), in the coordinates of :func:`_x_coordinates` at a coarse
-    certified level, ``z`` scaled by that level."""
-    di = disturbance_feedforward(pt)
-    chain = Chain()
-    pre = _predesign(pt, opts)
-    g0 = 1.0 if pre is None else pre.norm
-    work = chain.apply(pt, ScaleZ(g0))
-    t = _x_coordinates(work, 1.0 + X_LEVEL)
-    if t is not None:
-        work = chain.apply(work, t)
-    if pt.discrete:
-        out = lmi_df_discrete(work, di, solver=opts.solver, gamma_tol=tol)
-    else:
-        work = chain.apply(work, FrequencyScale())
-        out = lmi_continuous(work, solver=opts.solver, gamma_tol=tol, structure="auto")
-    return _lmi_answer(chain, out, opts)
 
 
 # ----------------------------------------------------------------- the table
@@ -334,17 +328,23 @@ STRATEGIES: tuple[Strategy, ...] = (
     Strategy("riccati-regularised", "riccati", "native",
              lambda pt, o: not pt.discrete and _singular(pt, o), _riccati_regularised,
              "singular continuous plant (approximation)"),
-    Strategy("lmi-df", "lmi", "native", _df, _lmi_df, "disturbance-feedforward plant"),
-    Strategy("lmi-bilinear", "lmi", "bilinear", _lmi_domain("continuous"), _lmi_general,
-             "discrete plant, LMIs in continuous time"),
+    Strategy("lmi-df", "lmi", "native", _df, _lmi_in("riccati", True),
+             "disturbance-feedforward plant"),
+    Strategy("lmi-df-gramian", "lmi", "native", _df, _lmi_in("gramian", True),
+             "disturbance-feedforward plant, the other coordinates"),
+    Strategy("lmi-bilinear", "lmi", "bilinear", _lmi_domain("continuous"),
+             _lmi_in("gramian", False), "discrete plant, LMIs in continuous time"),
     Strategy("lmi-discrete", "lmi", "native",
-             lambda pt, o: pt.discrete and _lmi_domain("discrete")(pt, o), _lmi_general,
-             "discrete plant, LMIs in discrete time"),
+             lambda pt, o: pt.discrete and _lmi_domain("discrete")(pt, o),
+             _lmi_in("gramian", False), "discrete plant, LMIs in discrete time"),
     Strategy("lmi-tustin", "lmi", "tustin",
-             lambda pt, o: o.domain != "continuous" and _regular(pt, o), _lmi_general,
+             lambda pt, o: o.domain != "continuous" and _regular(pt, o),
+             _lmi_in("gramian", False),
              "singular continuous plant, LMIs on its regular Tustin image"),
-    Strategy("lmi-continuous", "lmi", "native", lambda pt, o: not pt.discrete, _lmi_general,
-             "continuous plant"),
+    Strategy("lmi-continuous", "lmi", "native", lambda pt, o: not pt.discrete,
+             _lmi_in("gramian", False), "continuous plant"),
+    Strategy("lmi-continuous-balanced", "lmi", "native", lambda pt, o: not pt.discrete,
+             _lmi_in("balanced", False), "continuous plant, the other coordinates"),
 )
 
 
