@@ -196,34 +196,12 @@ def _solve(prob: cp.Problem, solver: str, stage: str) -> tuple[str, int]:
     return status, it
 
 
-def _elimination(
-    pt: Partition,
-    solver: str,
-    gamma_fixed: float | None,
-    eps: float,
-    discrete: bool = False,
-    bound: float = 1e4,
-    fi_only: bool = False,
-) -> tuple[np.ndarray, np.ndarray, float, str, int]:
-    """Elimination LMIs; ``fi_only`` keeps only the ``R`` inequality with ``R > 0`` (the
-    full-information problem: the ``S`` inequality and the coupling are then void)."""
-    a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2
-    d11, d12, d21 = pt.D11, pt.D12, pt.D21
-    n = pt.n
-    m1, m2, p1, p2 = pt.dims
-    n12 = _null(np.hstack([b2.T, d12.T]))  # (n+p1) x k1
-    n21 = _null(np.hstack([c2, d21]))  # (n+m1) x k2
-    r = cp.Variable((n, n), symmetric=True)
-    s = cp.Variable((n, n), symmetric=True)
-    cons = []
-    if gamma_fixed is None:
-        g = cp.Variable(nonneg=True)
-        t = None
-    else:
-        g = gamma_fixed
-        t = cp.Variable()
-    marg = eps if t is None else t
-    w1 = sla.block_diag(n12, np.eye(m1))
+def _brl_blocks(pt: Partition, r: Any, s: Any, g: Any, discrete: bool, fi_only: bool):
+    """The bounded-real-lemma matrices of the elimination LMIs in ``R`` and ``S``
+    (Gahinet & Apkarian 1994, Thm. 4.3; discrete: the formulas of the docs page), before
+    the congruence with the kernels; ``S``'s is ``None`` for the full-information problem."""
+    a, b1, c1, d11 = pt.A, pt.B1, pt.C1, pt.D11
+    m1, _, p1, _ = pt.dims
     if discrete:
         mr = cp.bmat(
             [
@@ -240,7 +218,6 @@ def _elimination(
                 [b1.T, d11.T, -g * np.eye(m1)],
             ]
         )
-    w2 = sla.block_diag(n21, np.eye(p1))
     if fi_only:
         ms = None
     elif discrete:
@@ -259,6 +236,37 @@ def _elimination(
                 [c1, d11, -g * np.eye(p1)],
             ]
         )
+    return mr, ms
+
+
+def _elimination(
+    pt: Partition,
+    solver: str,
+    gamma_fixed: float | None,
+    eps: float,
+    discrete: bool = False,
+    bound: float = 1e4,
+    fi_only: bool = False,
+) -> tuple[np.ndarray, np.ndarray, float, str, int]:
+    """Elimination LMIs; ``fi_only`` keeps only the ``R`` inequality with ``R > 0`` (the
+    full-information problem: the ``S`` inequality and the coupling are then void)."""
+    n = pt.n
+    m1, _, p1, _ = pt.dims
+    n12 = _null(np.hstack([pt.B2.T, pt.D12.T]))  # (n+p1) x k1
+    n21 = _null(np.hstack([pt.C2, pt.D21]))  # (n+m1) x k2
+    r = cp.Variable((n, n), symmetric=True)
+    s = cp.Variable((n, n), symmetric=True)
+    cons = []
+    if gamma_fixed is None:
+        g = cp.Variable(nonneg=True)
+        t = None
+    else:
+        g = gamma_fixed
+        t = cp.Variable()
+    marg = eps if t is None else t
+    w1 = sla.block_diag(n12, np.eye(m1))
+    w2 = sla.block_diag(n21, np.eye(p1))
+    mr, ms = _brl_blocks(pt, r, s, g, discrete, fi_only)
     if w1.shape[1]:
         cons.append(_sym(w1.T @ mr @ w1) << -marg * np.eye(w1.shape[1]))
     if fi_only:
