@@ -407,6 +407,31 @@ def _controller_lmi(
     return ak, bk, ck, dk, gv, resid, status, it
 
 
+def _cov_explicit(pt: Partition, xv: np.ndarray, yv: np.ndarray, ah: np.ndarray,
+                  bh: np.ndarray, ch: np.ndarray, dh: np.ndarray):
+    """The controller from the change-of-variables solution (Scherer, Gahinet & Chilali
+    1997): ``N M^T = I - X Y`` by an SVD with balanced factors, then the formulas of
+    :func:`_cov_controller`."""
+    a, b2, c2 = pt.A, pt.B2, pt.C2
+    n = pt.n
+    u, sv, vt = np.linalg.svd(np.eye(n) - xv @ yv)
+    if not sv[-1] > 1e-300 or not np.all(np.isfinite(sv)):
+        # (an ill-conditioned I - X Y is not refused here: the reconstructed controller
+        # is verified by its closed-loop norm anyway)
+        raise SolverError("controller LMI: I - X Y is singular at the centred point; "
+                          "try a larger gamma_tol")
+    rs = np.sqrt(sv)
+    n_mat = u * rs  # N, and M^T = diag(rs) V^T, so that N M^T = I - X Y
+    mt = rs[:, None] * vt  # M^T
+    mit = vt.T / rs  # M^{-T}
+    ni = u.T / rs[:, None]  # N^{-1}
+    dk = dh
+    ck = (ch - dk @ c2 @ yv) @ mit
+    bk = ni @ (bh - xv @ b2 @ dk)
+    ak = ni @ (ah - n_mat @ bk @ c2 @ yv - xv @ b2 @ ck @ mt - xv @ (a + b2 @ dk @ c2) @ yv) @ mit
+    return ak, bk, ck, dk
+
+
 def _cov_controller(
     pt: Partition,
     solver: str,
@@ -490,22 +515,8 @@ def _cov_controller(
                               f"{bound:.3g} at gamma = {g:.8g} (margin {tv:.3g})")
     xv, yv = np.array(x.value), np.array(y.value)
     xv, yv = 0.5 * (xv + xv.T), 0.5 * (yv + yv.T)
-    u, sv, vt = np.linalg.svd(np.eye(n) - xv @ yv)
-    if not sv[-1] > 1e-300 or not np.all(np.isfinite(sv)):
-        # (an ill-conditioned I - X Y is not refused here: the reconstructed controller
-        # is verified by its closed-loop norm anyway)
-        raise SolverError("controller LMI: I - X Y is singular at the centred point; "
-                          "try a larger gamma_tol")
-    rs = np.sqrt(sv)
-    n_mat = u * rs  # N, and M^T = diag(rs) V^T, so that N M^T = I - X Y
-    mt = rs[:, None] * vt  # M^T
-    mit = vt.T / rs  # M^{-T}
-    ni = u.T / rs[:, None]  # N^{-1}
-    dk = np.array(dh.value)
-    ck = (np.array(ch.value) - dk @ c2 @ yv) @ mit
-    bk = ni @ (np.array(bh.value) - xv @ b2 @ dk)
-    ak = ni @ (np.array(ah.value) - n_mat @ bk @ c2 @ yv - xv @ b2 @ ck @ mt
-               - xv @ (a + b2 @ dk @ c2) @ yv) @ mit
+    ak, bk, ck, dk = _cov_explicit(pt, xv, yv, np.array(ah.value), np.array(bh.value),
+                                   np.array(ch.value), np.array(dh.value))
     return ak, bk, ck, dk, tv, status, it, xv, yv
 
 
