@@ -363,31 +363,6 @@ def balance_states(pt: Partition, with_scaling: bool = False) -> Any:
     return (out, d) if with_scaling else out
 
 
-def balanced_pair(pt: Partition, wc: np.ndarray, wo: np.ndarray, reg: float) -> Partition | None:
-    """State coordinates in which two PSD matrices are equal and diagonal (Moore).
-
-    ``wc`` transforms like a controllability Gramian (``T^{-1} wc T^{-T}``) and ``wo`` like
-    an observability Gramian (``T^T wo T``); both are first regularised by ``reg`` times
-    their largest eigenvalue. Used with closed-loop Gramians and with the ``(R, S)`` pair
-    of the elimination LMI (docs "How hinfsyn works", trap 7). ``None`` if either is not PD.
-    """
-    n = pt.n
-    mats = []
-    for w in (wc, wo):
-        w = 0.5 * (w + w.T)
-        lam = np.linalg.eigvalsh(w)
-        mats.append(w + reg * max(float(lam[-1]), 1e-300) * np.eye(n))
-    try:
-        lc = np.linalg.cholesky(mats[0])
-        lo = np.linalg.cholesky(mats[1])
-    except np.linalg.LinAlgError:
-        return None
-    u, sv, vt = np.linalg.svd(lo.T @ lc)
-    t = lc @ vt.T / np.sqrt(sv)
-    ti = (u / np.sqrt(sv)).T @ lo.T
-    return similarity(pt, t, ti)
-
-
 def bilinear_d2c(
     a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, scale: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
