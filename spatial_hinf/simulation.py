@@ -35,8 +35,11 @@ __all__ = [
     "Reference",
     "RigidBodyFeedforward",
     "SimulationResult",
+    "ForceSequence",
+    "PerformanceLimit",
     "feedback_controller",
     "local_predictor",
+    "performance_limit",
     "physical_floor",
     "point_of_interest",
     "point_to_point",
@@ -244,8 +247,9 @@ class SimulationResult:
     mode_contrib : numpy.ndarray, shape (n, n_modes)
         ``L_i(rho(t)) eta_i(t)`` of the truth's modes (m).
     metrics : dict
-        ``peak_ez``, ``rms_ez``, ``peak_local``, ``rms_local``, ``rms_wafer``,
-        ``peak_wafer`` (SI units).
+        ``peak_ez``, ``rms_ez``, ``peak_local``, ``rms_local``, ``rms_wafer``
+        (time-RMS of the wafer RMS), ``peak_wafer_rms`` (its peak over time),
+        ``peak_wafer`` (peak over wafer and time), ``peak_force`` (SI units).
     """
 
     t: np.ndarray
@@ -261,7 +265,9 @@ class SimulationResult:
 
 def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
              rho: np.ndarray, *, feedback: control.StateSpace | None = None,
-             predictor: ModalModel | None = None, n_wafer: int = 24) -> SimulationResult:
+             predictor: ModalModel | None = None, n_wafer: int = 24,
+             actuator_xy: np.ndarray | None = None,
+             sensor_xy: np.ndarray | None = None) -> SimulationResult:
     """Closed-loop simulation of the truth with feedforward and feedback (Sec. 5.2).
 
     Parameters
@@ -282,6 +288,8 @@ def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
         identified upper residual); required with ``feedback``.
     n_wafer : int
         Quadrature order for the spatial RMS over the wafer.
+    actuator_xy, sensor_xy : array_like, optional
+        Control actuators and local sensors (default: the stage's local layout).
 
     Returns
     -------
@@ -301,12 +309,14 @@ def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
     if not np.isclose(reference.Ts, Ts):
         raise fail("reference.Ts", f"the design's sample time {Ts}", reference.Ts)
     u_ff = design.apply(reference.r)
-    truth = stage.truth_model(sensor_xy=stage.local_sensor_xy,
-                              actuator_xy=stage.local_actuator_xy)
+    truth = stage.truth_model(
+        sensor_xy=stage.local_sensor_xy if sensor_xy is None else sensor_xy,
+        actuator_xy=stage.local_actuator_xy if actuator_xy is None else actuator_xy)
     Gt = truth.discretize(Ts, outputs="modal")
     At, Bt = np.asarray(Gt.A), np.asarray(Gt.B)
     nm = truth.n_modes
-    Cy = np.hstack([truth.L_hat, np.zeros((4, nm))])
+    ns = truth.n_outputs
+    Cy = np.hstack([truth.L_hat, np.zeros((ns, nm))])
     if feedback is not None:
         if predictor is None:
             raise fail("predictor", "the design model on the local sensors", None)
@@ -321,7 +331,7 @@ def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
         A = np.block([[At - Bt @ dk @ Cy, Bt @ ck], [-bk @ Cy, ak]])
         B = np.block([[Bt, Bt @ dk], [np.zeros((nk, Bt.shape[1])), bk]])
         C = np.block([[np.eye(nx), np.zeros((nx, nk))], [-dk @ Cy, ck]])
-        D = np.block([[np.zeros((nx, Bt.shape[1] + 4))], [np.zeros_like(dk), dk]])
+        D = np.block([[np.zeros((nx, Bt.shape[1] + ns))], [np.zeros_like(dk), dk]])
         srad = spectral_bound(A, True)
         if srad >= 1.0:
             raise fail("feedback", "a feedback that stabilises the truth",
@@ -330,7 +340,8 @@ def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
         x, u_fb = out[:, :nx], out[:, nx:]
         u = u_ff + u_fb
     else:
-        x = _dlsim(make_ss(At, Bt, np.eye(At.shape[0]), np.zeros((At.shape[0], 4)), Ts), u_ff)
+        x = _dlsim(make_ss(At, Bt, np.eye(At.shape[0]), np.zeros((At.shape[0], Bt.shape[1])),
+                           Ts), u_ff)
         u = u_ff
     eta = x[:, :nm]
     r = reference.r
@@ -346,7 +357,8 @@ def simulate(design: FeedforwardDesign, stage: WaferStage, reference: Reference,
                "peak_local": float(np.max(np.abs(e_local))),
                "rms_local": float(np.sqrt(np.mean(e_local ** 2))),
                "rms_wafer": float(np.sqrt(np.mean(rms_w ** 2))),
-               "peak_wafer": float(np.max(np.abs(ew)))}
+               "peak_wafer_rms": float(np.max(rms_w)),
+               "peak_wafer": float(np.max(np.abs(ew))), "peak_force": float(np.max(np.abs(u)))}
     return SimulationResult(reference.t, r, u, e_local, e_z, rms_w, rho, contrib, metrics)
 
 
@@ -681,3 +693,7 @@ def _report(path: Any, metrics: dict[str, Any], fit: Any, glob: FeedforwardDesig
               "sensors, W_e = I_4); its square control path is minimum phase, so its optimum is "
               "exact inversion (gamma = 0 to rounding)."]
     path.write_text("\n".join(lines) + "\n")
+
+
+# the limits live in their own module (they import simulate); re-exported here
+from .limits import ForceSequence, PerformanceLimit, performance_limit  # noqa: E402
