@@ -29,7 +29,7 @@ def main() -> None:
         m = run_study(seed=seed, noise=noise, out=None, progress=lambda s: None)
         dt = time.perf_counter() - t0
         row = {"seed": seed, "noise": noise, "ratio_peak_ez": m["ratio_peak_ez"],
-               "floor_ratio": m["floor_ratio"], "ratio_rms_wafer": m["ratio_rms_wafer"],
+               "floor_ratio": m["quasi_static_ratio"], "ratio_rms_wafer": m["ratio_rms_wafer"],
                "local_peak_ratio": m["global"]["peak_local"] / m["local"]["peak_local"],
                "time_s": dt}
         rows.append(row)

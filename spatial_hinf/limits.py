@@ -540,7 +540,8 @@ def performance_limit(stage: Any, reference: Any, rho: np.ndarray, *,
         value = float(np.sqrt(max(sol["obj"], 0.0) * n / n_full)) * _ELL
         dual = float(np.sqrt(max(sol["dual"], 0.0) * n / n_full)) * _ELL
     else:
-        value, dual = sol["obj"] * _ELL, sol["dual"] * _ELL
+        # the figures are non-negative: a negative optimum is the solver's rounding of 0
+        value, dual = max(sol["obj"], 0.0) * _ELL, max(sol["dual"], 0.0) * _ELL
     u_ff = None
     if feedback is not None:
         pred = predictor.discretize(reference.Ts) if isinstance(predictor, ModalModel) \

@@ -14,8 +14,9 @@ from .modal import FrequencyResponse
 
 __all__ = ["COLORS", "plot_frf", "require_matplotlib"]
 
-#: Colours used for the global and local controllers in every figure.
-COLORS = {"global": "#1f77b4", "local": "#d62728", "measured": "0.55", "model": "#2ca02c"}
+#: Colours used for the global, local and trajectory-aware designs in every figure.
+COLORS = {"global": "#1f77b4", "local": "#d62728", "trajectory": "#9467bd", "measured": "0.55",
+          "model": "#2ca02c"}
 
 
 def require_matplotlib() -> Any:

@@ -403,8 +403,13 @@ def local_predictor(fit: Any, Ts: float, *, outputs: Any = range(4),
 
 
 def physical_floor(stage: WaferStage, reference: Reference, rho: np.ndarray, *,
-                   n_wafer: int = 24) -> dict[str, Any]:
-    """Quasi-static floor of ``e_z`` for any LTI feedforward (DESIGN.md section 9).
+                   n_wafer: int = 24, actuator_xy: np.ndarray | None = None) -> dict[str, Any]:
+    """Quasi-static reference of ``e_z`` (DESIGN.md section 9) -- not a floor.
+
+    A quasi-static estimate of what the best affine cancellation of the
+    accelerating deflection leaves; the designs' dynamics can do better (the
+    global design does at some seeds and noise levels) and the true limits are
+    :func:`performance_limit`. Kept as a reference number.
 
     While the stage accelerates at ``a(t)``, the actuator forces must supply the
     rigid-body accelerations ``R_rig u = [a; 0; 0]``; the remaining freedom is the
@@ -425,15 +430,18 @@ def physical_floor(stage: WaferStage, reference: Reference, rho: np.ndarray, *,
         Point of interest.
     n_wafer : int
         Quadrature order over the wafer.
+    actuator_xy : array_like, optional
+        Control actuators (default: the stage's 4 local ones).
 
     Returns
     -------
     dict
-        ``peak_ez`` (floor of the peak error, m), ``e_z`` (time history) and
+        ``peak_ez`` (quasi-static peak error, m), ``e_z`` (time history) and
         ``shape`` (residual deflection per unit acceleration at ``rho``).
     """
-    truth = stage.truth_model(sensor_xy=stage.local_sensor_xy,
-                              actuator_xy=stage.local_actuator_xy)
+    truth = stage.truth_model(
+        sensor_xy=stage.local_sensor_xy,
+        actuator_xy=stage.local_actuator_xy if actuator_xy is None else actuator_xy)
     nr = truth.n_rigid
     Rr, Rf = truth.R[:nr], truth.R[nr:]
     wf2 = truth.omega[nr:] ** 2
@@ -506,15 +514,163 @@ class RigidBodyFeedforward:
         return target @ np.linalg.pinv(self.model.R[:nr]).T
 
 
+def control_layout(stage: WaferStage, n_actuators: int = 4) -> dict[str, Any]:
+    """A control layout of 4, 6 or 8 actuators with as many local sensors.
+
+    The first ``n_actuators`` identification actuators (the 4 corner actuators,
+    then the extra ones in order); sensors: the 4 corner sensors, then for each
+    extra actuator the nearest unused identification sensor (nearly collocated,
+    so the rigid-body feedback sees every actuator).
+
+    Parameters
+    ----------
+    stage : WaferStage
+    n_actuators : {4, 6, 8}
+
+    Returns
+    -------
+    dict
+        ``inputs``, ``outputs`` (indices into the identification layout),
+        ``actuator_xy``, ``sensor_xy``.
+
+    Raises
+    ------
+    InputError
+        On another number of actuators.
+    """
+    if n_actuators not in (4, 6, 8):
+        raise fail("n_actuators", "4, 6 or 8", repr(n_actuators))
+    a_xy = stage.ident_actuator_xy[:n_actuators]
+    s_all = stage.ident_sensor_xy
+    outputs = [0, 1, 2, 3]
+    for xy in a_xy[4:]:
+        d = np.linalg.norm(s_all - xy, axis=1)
+        d[outputs] = np.inf
+        outputs.append(int(d.argmin()))
+    return {"inputs": list(range(n_actuators)), "outputs": outputs, "actuator_xy": a_xy,
+            "sensor_xy": s_all[outputs]}
+
+
+#: Default bound on every actuator's force for the trajectory-aware design (N).
+TRAJECTORY_FORCE_LIMIT = 20.0
+
+
+def _layout_study(ws: WaferStage, fit: Any, shapes: Any, ref: Reference, rho: np.ndarray,
+                  n_actuators: int, progress: Any) -> dict[str, Any]:
+    """Designs (global, local, trajectory-aware), their runs on the truth and the limits."""
+    from .feedforward import design_global_feedforward, design_local_feedforward
+    from .limits import CRITERIA
+    from .spatial import Rectangle
+    from .trajectory import design_trajectory_feedforward, upper_residual_field
+
+    lay = control_layout(ws, n_actuators)
+    model = fit.model.select(inputs=lay["inputs"])
+    glob = design_global_feedforward(model, shapes, ws.wafer, Ts=ref.Ts)
+    loc = design_local_feedforward(model, lay["sensor_xy"], Ts=ref.Ts)
+    res = upper_residual_field(fit, lay["inputs"], domain=Rectangle(0.0, 0.0, ws.lx, ws.ly))
+    progress(f"   {n_actuators} actuators: trajectory-aware design (convex program on the "
+             "identified model)")
+    traj = design_trajectory_feedforward(model, shapes, ref, rho, domain=ws.wafer, residual=res,
+                                         force_limit=TRAJECTORY_FORCE_LIMIT)
+    fb = feedback_controller(model, lay["sensor_xy"], ref.Ts)
+    pred = local_predictor(fit, ref.Ts, outputs=lay["outputs"], inputs=lay["inputs"])
+    kw = {"feedback": fb, "predictor": pred, "actuator_xy": lay["actuator_xy"],
+          "sensor_xy": lay["sensor_xy"]}
+    sims = {name: simulate(d, ws, ref, rho, **kw)
+            for name, d in (("global", glob), ("local", loc), ("trajectory", traj))}
+    # the limits need the move and its settling only: a window is a relaxation
+    horizon = ref.t[np.flatnonzero(ref.v)[-1]] + 0.01
+    progress(f"   {n_actuators} actuators: performance limits on the truth "
+             f"(first {horizon * 1e3:.0f} ms)")
+    limits = {c: performance_limit(ws, ref, rho, criterion=c, actuator_xy=lay["actuator_xy"],
+                                   sensor_xy=lay["sensor_xy"], horizon=horizon)
+              for c in CRITERIA}
+    return {"layout": lay, "global": glob, "local": loc, "trajectory": traj, "sims": sims,
+            "limits": limits, "diagnosis": _trajectory_diagnosis(ws, model, shapes, ref, rho, lay,
+                                                                 kw)}
+
+
+def _trajectory_diagnosis(ws: WaferStage, model: ModalModel, shapes: Any, ref: Reference,
+                          rho: np.ndarray, lay: dict[str, Any], kw: dict[str, Any]) -> dict:
+    """What limits the trajectory-aware design: the same program on better models.
+
+    ``exact_model``: the truth's first ``n_m`` modes with their exact shapes and the
+    exact quasi-static compliance of the remaining modes, run open loop (a perfect
+    model leaves the feedback nothing to correct) -- what the program reaches
+    without model error. ``exact_residual``: the identified modes with the
+    truth's exact quasi-static remainder in place of the identified upper
+    residual, in the loop -- whether the upper residual or the identified modes
+    limit it.
+    """
+    from .trajectory import design_trajectory_feedforward
+
+    nm = model.n_modes
+    truth = ws.truth_model(sensor_xy=lay["sensor_xy"], actuator_xy=lay["actuator_xy"])
+    # quasi-static remainder sum_{i >= n_m} L_i(rho) R_i / omega_i^2 of the omitted modes
+    comp = truth.R[nm:] / truth.omega[nm:, None] ** 2
+
+    def remainder(xy: np.ndarray) -> np.ndarray:
+        return ws.truth_shapes(xy)[:, nm:] @ comp
+
+    exact = ModalModel(truth.omega[:nm], truth.R[:nm], truth.L_hat[:, :nm],
+                       D_m=truth.damping_matrix[:nm, :nm], n_rigid=truth.n_rigid)
+    out = {}
+    for name, mdl, shp, loop in (
+            ("exact_model", exact, lambda xy: ws.truth_shapes(xy, nm), False),
+            ("exact_residual", model, shapes, True)):
+        d = design_trajectory_feedforward(mdl, shp, ref, rho, domain=ws.wafer, residual=remainder,
+                                          force_limit=TRAJECTORY_FORCE_LIMIT)
+        sim = simulate(d, ws, ref, rho, **(kw if loop else {
+            "actuator_xy": lay["actuator_xy"], "sensor_xy": lay["sensor_xy"]}))
+        out[name] = {"peak_ez": sim.metrics["peak_ez"], "rms_wafer": sim.metrics["rms_wafer"],
+                     "peak_force": sim.metrics["peak_force"], "closed_loop": loop}
+    return out
+
+
+_DESIGN_KEYS = ("peak_ez", "rms_ez", "peak_local", "rms_wafer", "peak_wafer_rms", "peak_force")
+
+
+def _layout_metrics(st: dict[str, Any]) -> dict[str, Any]:
+    """The metrics of one layout: every design's figures and the three limits."""
+    m: dict[str, Any] = {name: {k: s.metrics[k] for k in _DESIGN_KEYS}
+                         for name, s in st["sims"].items()}
+    for c, lim in st["limits"].items():
+        m[f"limit_{c}"] = lim.value
+    m["limits"] = {c: {"value": lim.value, "dual_value": lim.dual_value,
+                       "achieved": lim.achieved, "residual": lim.residual,
+                       "peak_force": float(np.abs(lim.u).max()), "status": lim.status,
+                       "solve_time_s": lim.solve_time}
+                   for c, lim in st["limits"].items()}
+    tr = st["trajectory"]
+    m["trajectory_design"] = {"status": tr.status, "solve_time_s": tr.solve_time,
+                              "force_limit": tr.force_limit, "peak_force": tr.peak_force,
+                              "predicted_peak_ez": tr.predicted_peak_ez,
+                              "check_residual": tr.check_residual}
+    m["ratio_trajectory_global_peak_ez"] = (m["trajectory"]["peak_ez"]
+                                            / m["global"]["peak_ez"])
+    m["trajectory_diagnosis"] = st["diagnosis"]
+    m["gamma_global"] = st["global"].gamma
+    # a returned design is certified (else CertificateError): closed loop stable and
+    # the independently recomputed norm within the claimed bound
+    cert = st["global"].certificate
+    m["certificate_global"] = {"stable": bool(cert.stable), "norm": float(cert.norm),
+                               "gamma_claimed": float(cert.gamma_claimed)}
+    return m
+
+
 def run_study(*, seed: int = 0, noise: float = 0.01, out: Any = None, json_metrics: bool = True,
-              progress: Any = print, figures: bool = True) -> dict[str, Any]:
-    """The full wafer-stage study of paper Sec. 5, end to end.
+              progress: Any = print, figures: bool = True, actuators: int = 4,
+              compare_actuators: tuple[int, ...] = ()) -> dict[str, Any]:
+    """The full wafer-stage study of paper Sec. 5, end to end, with its limits.
 
     Noisy FRF of the identification layout -> :func:`spatial_hinf.fit_modal`
     (step I1) -> :func:`spatial_hinf.complete_shapes` (I2) -> spatial Gram and
     factor over the wafer (eq. 6, Lemma 1) -> global preview feedforward
-    (eq. 9) and the local baseline -> closed-loop simulations on the truth ->
-    metrics, the quasi-static floor, figures and a Markdown report.
+    (eq. 9), the local baseline and the trajectory-aware design
+    (:func:`spatial_hinf.trajectory.design_trajectory_feedforward`) ->
+    closed-loop simulations on the truth -> the performance limits of the
+    layout (:func:`performance_limit`), the quasi-static reference, figures
+    and a Markdown report.
 
     Parameters
     ----------
@@ -530,17 +686,24 @@ def run_study(*, seed: int = 0, noise: float = 0.01, out: Any = None, json_metri
         Receives one line per stage.
     figures : bool
         Draw the figures (needs matplotlib).
+    actuators : {4, 6, 8}
+        Control actuators of the main study (:func:`control_layout`; 4 is the
+        paper's layout).
+    compare_actuators : tuple of int
+        Layouts of the over-actuation comparison (e.g. ``(4, 6, 8)``): designs
+        and limits for each, a table and a figure. Empty: none.
 
     Returns
     -------
     dict
-        The metrics (``global``, ``local``, ``ratio_peak_ez``, ``floor_ratio``, ...).
+        The metrics (``global``, ``local``, ``trajectory``, ``ratio_peak_ez``,
+        ``limit_peak_ez``, ``limit_peak_wafer_rms``, ``limit_rms_wafer``,
+        ``quasi_static_ratio``, ...).
     """
     import json
     import time as _time
     from pathlib import Path
 
-    from .feedforward import design_global_feedforward, design_local_feedforward
     from .identification import fit_modal
     from .shapes import complete_shapes
     from .spatial import Rectangle
@@ -551,43 +714,46 @@ def run_study(*, seed: int = 0, noise: float = 0.01, out: Any = None, json_metri
     frf = ws.measure_frf(noise=noise, seed=seed)
     progress("2/6 identifying the modal model (structured least squares, step I1)")
     fit = fit_modal(frf, n_flex=6)
-    model = fit.model.select(inputs=range(4))
     progress("3/6 completing the mode shapes over the stage (step I2)")
     shapes = complete_shapes(fit.model, domain=Rectangle(0.0, 0.0, ws.lx, ws.ly))
-    progress("4/6 designing the global preview H-infinity feedforward (eq. 9)")
-    glob = design_global_feedforward(model, shapes, ws.wafer)
-    loc = design_local_feedforward(model, ws.local_sensor_xy)
-    progress("5/6 simulating both on the truth (all modes) with 100 Hz feedback")
-    ref = point_to_point(Ts=glob.Ts)
+    progress(f"4/6 designing global (eq. 9), local and trajectory-aware feedforward "
+             f"({actuators} actuators)")
+    ref = point_to_point(Ts=1e-4)
     rho = point_of_interest(ref.t, ws.wafer_center, ws.wafer_radius)
-    fb = feedback_controller(model, ws.local_sensor_xy, glob.Ts)
-    pred = local_predictor(fit, glob.Ts)
-    sims = {name: simulate(d, ws, ref, rho, feedback=fb, predictor=pred)
-            for name, d in (("global", glob), ("local", loc))}
-    floor = physical_floor(ws, ref, rho)
+    main = _layout_study(ws, fit, shapes, ref, rho, actuators, progress)
+    glob, sims = main["global"], main["sims"]
+    progress("5/6 simulated all three on the truth (all modes) with 100 Hz feedback")
+    floor = physical_floor(ws, ref, rho, actuator_xy=main["layout"]["actuator_xy"])
     nr = ws.truth_model().n_rigid
     budget = {name: {f"mode_{i + 1}": float(np.max(np.abs(s.mode_contrib[:, i])))
                      for i in range(nr, nr + 6)} for name, s in sims.items()}
-    metrics: dict[str, Any] = {
-        name: {k: s.metrics[k] for k in ("peak_ez", "rms_ez", "peak_local", "rms_wafer")}
-        for name, s in sims.items()}
+    metrics: dict[str, Any] = _layout_metrics(main)
     metrics["ratio_peak_ez"] = sims["global"].metrics["peak_ez"] / sims["local"].metrics["peak_ez"]
     metrics["ratio_rms_wafer"] = (sims["global"].metrics["rms_wafer"]
                                   / sims["local"].metrics["rms_wafer"])
-    metrics["floor_peak_ez"] = floor["peak_ez"]
-    metrics["floor_ratio"] = floor["peak_ez"] / sims["local"].metrics["peak_ez"]
-    metrics["gamma_global"] = glob.gamma
+    metrics["quasi_static_peak_ez"] = floor["peak_ez"]
+    metrics["quasi_static_ratio"] = floor["peak_ez"] / sims["local"].metrics["peak_ez"]
     metrics["dc_error_global"] = glob.dc_error
     metrics["identification_error"] = float(fit.error)
     metrics["error_budget_peak_m"] = budget
-    metrics["seed"], metrics["noise"] = seed, noise
+    metrics["seed"], metrics["noise"], metrics["actuators"] = seed, noise, actuators
+    layouts = {actuators: main}
+    if compare_actuators:
+        progress(f"   over-actuation: layouts {', '.join(map(str, compare_actuators))}")
+        for n_a in compare_actuators:
+            if n_a not in layouts:
+                layouts[n_a] = _layout_study(ws, fit, shapes, ref, rho, n_a, progress)
+        metrics["overactuation"] = {str(n_a): _layout_metrics(layouts[n_a])
+                                    for n_a in compare_actuators}
     metrics["wall_time_s"] = _time.perf_counter() - t0
     if out is not None:
         outdir = Path(out)
         outdir.mkdir(parents=True, exist_ok=True)
         progress(f"6/6 writing figures, report and metrics to {outdir}")
         if figures:
-            _figures(outdir, ws, frf, fit, shapes, sims, floor)
+            _figures(outdir, ws, frf, fit, shapes, sims, floor, main["limits"])
+            if compare_actuators:
+                _figure_overactuation(outdir, metrics["overactuation"])
         _report(outdir / "report.md", metrics, fit, glob)
         if json_metrics:
             (outdir / "metrics.json").write_text(json.dumps(metrics, indent=2))
@@ -595,7 +761,8 @@ def run_study(*, seed: int = 0, noise: float = 0.01, out: Any = None, json_metri
 
 
 def _figures(outdir: Any, ws: WaferStage, frf: Any, fit: Any, shapes: Any,
-             sims: dict[str, SimulationResult], floor: dict[str, Any]) -> None:
+             sims: dict[str, SimulationResult], floor: dict[str, Any],
+             limits: dict[str, Any]) -> None:
     from .plotting import COLORS, require_matplotlib
 
     plt = require_matplotlib()
@@ -659,7 +826,11 @@ def _figures(outdir: Any, ws: WaferStage, frf: Any, fit: Any, shapes: Any,
     for name, s in sims.items():
         a1.plot(s.t, s.e_z * 1e9, color=COLORS[name], lw=1, label=name)
         a2.plot(s.t, s.rms_wafer * 1e9, color=COLORS[name], lw=1, label=name)
-    a1.plot(s0.t, floor["e_z"] * 1e9, "k:", lw=1, label="quasi-static floor")
+    a1.plot(s0.t, floor["e_z"] * 1e9, "k:", lw=1, label="quasi-static reference")
+    for lim, ax, y in ((limits["peak_ez"], a1, limits["peak_ez"].e_z),
+                       (limits["peak_wafer_rms"], a2, limits["peak_wafer_rms"].rms_wafer)):
+        ax.plot(s0.t[:y.size], y * 1e9, "k-", lw=1.5,
+                label=f"limit ({lim.criterion}: {lim.value:.2e} m)")
     a1.set(ylabel="e_z(rho(t)) [nm]", title="Error at the point of interest (paper Fig. 12)")
     a2.set(xlabel="time [s]", ylabel="wafer RMS error [nm]")
     a1.legend(fontsize=8)
@@ -669,31 +840,105 @@ def _figures(outdir: Any, ws: WaferStage, frf: Any, fit: Any, shapes: Any,
     plt.close(fig)
 
 
+def _figure_overactuation(outdir: Any, over: dict[str, Any]) -> None:
+    """Peak e_z and peak wafer RMS of every design and the limits against the actuator count."""
+    from .plotting import COLORS, require_matplotlib
+
+    plt = require_matplotlib()
+    ns = [int(k) for k in over]
+    fig, axs = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, key, lim in ((axs[0], "peak_ez", "limit_peak_ez"),
+                         (axs[1], "peak_wafer_rms", "limit_peak_wafer_rms")):
+        for name in ("local", "global", "trajectory"):
+            ax.semilogy(ns, [over[str(n)][name][key] for n in ns], "o-", color=COLORS[name],
+                        label=name)
+        # a zero limit (the point held exactly) is drawn at the axis floor
+        vals = np.array([over[str(n)][lim] for n in ns])
+        ax.semilogy(ns, np.maximum(vals, 1e-12), "ks--", label="limit (any forces)")
+        ax.set(xlabel="control actuators", xticks=ns, ylabel=f"{key} [m]")
+        ax.grid(True, which="both", alpha=0.3)
+    axs[0].set_title("peak |e_z| at the point of interest")
+    axs[1].set_title("peak over time of the wafer RMS error")
+    axs[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(outdir / "fig13_overactuation.png", dpi=110)
+    plt.close(fig)
+
+
 def _report(path: Any, metrics: dict[str, Any], fit: Any, glob: FeedforwardDesign) -> None:
+    names = ("global", "local", "trajectory")
     g, lo = metrics["global"], metrics["local"]
+    lim = {"peak_ez": metrics["limit_peak_ez"], "peak_wafer_rms": metrics["limit_peak_wafer_rms"],
+           "rms_wafer": metrics["limit_rms_wafer"]}
     lines = [
         "# Wafer-stage study (de Rozario et al., IFAC 2017, Sec. 5)", "",
-        f"Noise {metrics['noise']:g}, seed {metrics['seed']}; identification relative FRF "
-        f"error {metrics['identification_error']:.4f}.",
+        f"Noise {metrics['noise']:g}, seed {metrics['seed']}, {metrics['actuators']} control "
+        f"actuators; identification relative FRF error {metrics['identification_error']:.4f}.",
         f"Global design: gamma = {glob.gamma:.6g} (certified), DC error {glob.dc_error:.2e}, "
         f"method {glob.method}, tau = {glob.tau}.", "",
-        "| metric [m] | global | local | global/local |", "|---|---|---|---|",
+        "| metric [m] | global | local | trajectory | limit (any forces) | global/local |",
+        "|---|---|---|---|---|---|",
     ]
-    for k in ("peak_ez", "rms_ez", "peak_local", "rms_wafer"):
-        lines.append(f"| {k} | {g[k]:.3e} | {lo[k]:.3e} | {g[k] / lo[k]:.3f} |")
+    for k in ("peak_ez", "rms_ez", "peak_local", "rms_wafer", "peak_wafer_rms", "peak_force"):
+        row = " | ".join(f"{metrics[n][k]:.3e}" for n in names)
+        lim_k = f"{lim[k]:.3e}" if k in lim else "-"
+        lines.append(f"| {k} | {row} | {lim_k} | {g[k] / lo[k]:.3f} |")
+    td = metrics["trajectory_design"]
+    dg = metrics["trajectory_diagnosis"]
+    lines += ["", "peak_force in N. Limits: the best any force sequence reaches on the truth "
+              "(all modes, non-causal, reference and rho(t) known), each a convex program "
+              "over the move and 10 ms of settling -- a relaxation of the full horizon, so a lower "
+              "bound of every design's figure:", "",
+              "| limit | value [m] | dual bound [m] | simulated [m] | peak force [N] | "
+              "solve [s] | status |", "|---|---|---|---|---|---|---|"]
+    for c, d in metrics["limits"].items():
+        lines.append(f"| {c} | {d['value']:.3e} | {d['dual_value']:.3e} | {d['achieved']:.3e} | "
+                     f"{d['peak_force']:.1f} | {d['solve_time_s']:.1f} | {d['status']} |")
     lines += ["", f"Peak e_z ratio global/local: **{metrics['ratio_peak_ez']:.3f}**; "
-              f"physical floor ratio: **{metrics['floor_ratio']:.3f}** "
-              f"(achieved / floor = {metrics['ratio_peak_ez'] / metrics['floor_ratio']:.2f}).",
-              "", "Error budget (peak contribution of each flexible mode along rho(t), m):", "",
-              "| mode | global | local |", "|---|---|---|"]
-    for k in metrics["error_budget_peak_m"]["global"]:
-        lines.append(f"| {k} | {metrics['error_budget_peak_m']['global'][k]:.3e} | "
-                     f"{metrics['error_budget_peak_m']['local'][k]:.3e} |")
-    lines += ["", "Local design: the paper's local H-infinity feedforward (L_bar at the 4 local "
-              "sensors, W_e = I_4); its square control path is minimum phase, so its optimum is "
+              f"trajectory-aware/global: **{metrics['ratio_trajectory_global_peak_ez']:.3f}**; "
+              f"quasi-static reference/local: {metrics['quasi_static_ratio']:.3f} (a quasi-static "
+              "estimate, not a floor: the limits above are the floors).", "",
+              f"Trajectory-aware design: convex program on the identified model (its modes, "
+              f"completed shapes and upper residual), status {td['status']}, solved in "
+              f"{td['solve_time_s']:.1f} s, peak force {td['peak_force']:.1f} N "
+              f"(bound {td['force_limit']:.0f} N), predicted peak e_z "
+              f"{td['predicted_peak_ez']:.2e} m, reproduced by an independent simulation "
+              f"through the model to {td['check_residual']:.1e} m. On the truth it reaches "
+              f"{metrics['trajectory']['peak_ez']:.2e} m. What limits it -- the same program "
+              "on better models: on the truth's first modes with their exact shapes and the "
+              "exact quasi-static remainder of the others (open loop) "
+              f"{dg['exact_model']['peak_ez']:.2e} m; on the identified modes with that exact "
+              f"remainder instead of the identified upper residual (in the loop) "
+              f"{dg['exact_residual']['peak_ez']:.2e} m. "
+              + ("So the identified modes' error, not the upper residual or the force bound, "
+                 f"sets the gap (the {td['force_limit']:.0f} N bound is "
+                 + ("active" if td['peak_force'] >= 0.999 * td['force_limit'] else "not active")
+                 + ")." if dg['exact_residual']['peak_ez']
+                 > 0.5 * metrics['trajectory']['peak_ez'] else
+                 "So the identified upper residual sets much of the gap."), "",
+              "Error budget (peak contribution of each flexible mode along rho(t), m):", "",
+              "| mode | " + " | ".join(names) + " |", "|---|---|---|---|"]
+    budget = metrics["error_budget_peak_m"]
+    for k in budget["global"]:
+        lines.append(f"| {k} | " + " | ".join(f"{budget[n][k]:.3e}" for n in names) + " |")
+    if "overactuation" in metrics:
+        lines += ["", "## Over-actuation", "",
+                  "| actuators | gamma global | peak e_z local | global | trajectory | limit | "
+                  "peak wafer RMS local | global | trajectory | limit |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for n_a, m in metrics["overactuation"].items():
+            lines.append(
+                f"| {n_a} | {m['gamma_global']:.3g} | "
+                + " | ".join(f"{m[n]['peak_ez']:.3e}" for n in ("local", "global", "trajectory"))
+                + f" | {m['limit_peak_ez']:.2e} | "
+                + " | ".join(f"{m[n]['peak_wafer_rms']:.3e}"
+                             for n in ("local", "global", "trajectory"))
+                + f" | {m['limit_peak_wafer_rms']:.3e} |")
+        lines += ["", "Figure: fig13_overactuation.png."]
+    lines += ["", "Local design: the paper's local H-infinity feedforward (L_bar at the local "
+              "sensors, W_e = I); its square control path is minimum phase, so its optimum is "
               "exact inversion (gamma = 0 to rounding)."]
     path.write_text("\n".join(lines) + "\n")
-
 
 # the limits live in their own module (they import simulate); re-exported here
 from .limits import ForceSequence, PerformanceLimit, performance_limit  # noqa: E402
