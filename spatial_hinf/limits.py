@@ -295,13 +295,15 @@ class _Program:
     # ----------------------------------------------------------------- solve
     def solve(self, *, peak_ez: float = 0.0, peak_wafer_rms: float = 0.0,
               rms_wafer: float = 0.0, force_limit: float | None = None,
-              force_rate: float = 0.0, tol: float = 1e-9,
-              samples: np.ndarray | None = None) -> dict[str, Any]:
+              force_rate: float = 0.0, tol: float = 1e-6,
+              samples: np.ndarray | None = None,
+              sample_weights: np.ndarray | None = None) -> dict[str, Any]:
         """Minimise a non-negative combination of the three figures (scaled units).
 
         ``peak_ez * t_ez + peak_wafer_rms * t_w + rms_wafer * mean_k ||F y(k)||^2
         + force_rate * mean_k ||u'(k+1) - u'(k)||^2`` subject to the dynamics and
-        ``|u| <= force_limit``; the peaks are taken over ``samples`` (default: all).
+        ``|u| <= force_limit``; the peaks are taken over ``samples`` (default: all),
+        the mean of the wafer term is weighted by ``sample_weights`` (default: 1).
         """
         n, nu, nv = self.n, self.nu, self.nvar
         ks = np.arange(n) if samples is None else np.asarray(samples, dtype=int)
@@ -346,6 +348,8 @@ class _Program:
             j += 1
         if rms_wafer > 0:
             W = self.wafer_rows()
+            if sample_weights is not None:
+                W = sp.diags(np.repeat(np.sqrt(sample_weights), self.nr + self.nf)) @ W
             Pblocks.append((2.0 * rms_wafer / n) * (W.T @ W))
         if force_rate > 0:
             m = (n - 1) * nu
@@ -458,13 +462,14 @@ def performance_limit(stage: Any, reference: Any, rho: np.ndarray, *,
                       sensor_xy: np.ndarray | None = None, force_limit: float | None = None,
                       feedback: control.StateSpace | None = None,
                       predictor: Any = None, n_wafer: int = 24, horizon: float | None = None,
-                      tol: float = 1e-9) -> PerformanceLimit:
+                      tol: float = 1e-6) -> PerformanceLimit:
     """The best figure any force sequence reaches on the truth (issue 16, Build 1).
 
     Minimises ``criterion`` (one of :data:`CRITERIA`) over every sequence of
     total actuator forces on the truth (all its modes) over the reference's
     horizon, from rest -- a lower bound for every feedforward, causal or not,
-    that knows the reference and ``rho(t)`` in advance (see the module docstring
+    that knows the reference and ``rho(t)`` in advance, up to the solver tolerance
+    (relative ~1e-5 on the value; see the module docstring
     for why feedback does not change it and how the program is scaled).
 
     Parameters
@@ -494,7 +499,9 @@ def performance_limit(stage: Any, reference: Any, rho: np.ndarray, *,
         samples, ``sqrt(min sum_window RMS^2 / n)``, a lower bound for the same
         reason. The check simulates the window.
     tol : float
-        Clarabel's feasibility and gap tolerances (scaled units).
+        Clarabel's feasibility and gap tolerances in the scaled units (nm, so
+        1e-6 is 1e-15 m); tighter than the regularised KKT system resolves, the
+        interior-point steps stall.
 
     Returns
     -------

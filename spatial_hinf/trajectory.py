@@ -125,7 +125,7 @@ def design_trajectory_feedforward(model: ModalModel, shapes: Any, reference: Any
                                   rho: np.ndarray, *, force_limit: float = 50.0,
                                   domain: Any, residual: Any = None,
                                   wafer_weight: float = 1e-3, force_rate: float = 0.0,
-                                  n_wafer: int = 24, tol: float = 1e-9) -> TrajectoryFeedforward:
+                                  n_wafer: int = 24, tol: float = 1e-6) -> TrajectoryFeedforward:
     """Forces for a known reference and point-of-interest path by convex optimisation.
 
     Minimises ``max_k |e_z(rho(k), k)| + wafer_weight * mean_k RMS_wafer(k)^2 +

@@ -44,14 +44,14 @@ def limits(ws, case):
 def test_limits_bound_every_design(limits, case):
     _, _, _, sims = case
     for s in sims:
-        assert limits["peak_ez"].value <= s.metrics["peak_ez"] * (1 + 1e-6) + 1e-15
-        assert limits["peak_wafer_rms"].value <= s.metrics["peak_wafer_rms"] * (1 + 1e-6)
-        assert limits["rms_wafer"].value <= s.metrics["rms_wafer"] * (1 + 1e-6)
+        assert limits["peak_ez"].value <= s.metrics["peak_ez"] * (1 + 1e-5) + 1e-15
+        assert limits["peak_wafer_rms"].value <= s.metrics["peak_wafer_rms"] * (1 + 1e-5)
+        assert limits["rms_wafer"].value <= s.metrics["rms_wafer"] * (1 + 1e-5)
     # each limit is the best of its own criterion among the three optima
     for c, lim in limits.items():
         for other in limits.values():
             fig = other.achieved if other.criterion == c else other.metrics[c]
-            assert lim.value <= fig * (1 + 1e-6) + 1e-15
+            assert lim.value <= fig * (1 + 1e-5) + 1e-15
 
 
 def test_optimal_forces_reproduce_the_claim(limits):
@@ -61,7 +61,7 @@ def test_optimal_forces_reproduce_the_claim(limits):
         assert lim.residual <= 1e-4 * lim.value + 1e-14
         assert lim.achieved <= lim.value * (1 + 1e-4) + 1e-14
         # the dual objective certifies the optimum from below
-        assert lim.dual_value <= lim.value * (1 + 1e-6) + 1e-15
+        assert lim.dual_value <= lim.value * (1 + 1e-5) + 1e-15
     # a peak limit's claim is its error history's peak
     lim = limits["peak_wafer_rms"]
     assert np.isclose(lim.rms_wafer.max(), lim.value, rtol=1e-5)
@@ -72,7 +72,7 @@ def test_force_limit_is_respected_and_costs(ws, case, limits):
     free = limits["rms_wafer"]
     bound = 0.9 * np.abs(free.u).max()
     lim = performance_limit(ws, ref, rho, criterion="rms_wafer", force_limit=bound)
-    assert np.abs(lim.u).max() <= bound * (1 + 1e-6)
+    assert np.abs(lim.u).max() <= bound * (1 + 1e-5)
     # a tighter feasible set cannot lower the minimum
     assert lim.value >= free.value * (1 - 1e-6)
 
@@ -92,7 +92,7 @@ def test_horizon_gives_a_lower_bound(ws, case, limits):
     ref, rho, _, _ = case
     short = performance_limit(ws, ref, rho, criterion="rms_wafer", horizon=0.012)
     assert short.u.shape[0] == 120
-    assert short.value <= limits["rms_wafer"].value * (1 + 1e-6)
+    assert short.value <= limits["rms_wafer"].value * (1 + 1e-5)
 
 
 def test_bad_input(ws, case):
