@@ -8,7 +8,9 @@ of spatio-temporal mechanical systems", IFAC-PapersOnLine 50(1), 2017:
 3. :func:`spatial_gram`, :func:`spatial_factor` -- the spatial norm (eq. 6, Lemma 1);
 4. :func:`hinfsyn` -- certified H-infinity synthesis (LMI and Riccati);
 5. :func:`design_global_feedforward` -- the preview feedforward of eq. (9);
-6. :mod:`spatial_hinf.simulation` -- the wafer-stage study of Sec. 5.
+6. :mod:`spatial_hinf.simulation` -- the wafer-stage study of Sec. 5;
+7. :func:`performance_limit`, :func:`design_trajectory_feedforward` -- the true
+   limits of a layout and forces for a known move and path (beyond the paper).
 """
 
 from .errors import (
@@ -27,6 +29,7 @@ from .feedforward import (
     load_design,
 )
 from .identification import ModalFit, fit_modal
+from .limits import performance_limit
 from .modal import FrequencyResponse, ModalModel
 from .plant import GeneralizedPlant, lowpass2, preview_plant, reference_weight
 from .plate import FreeFreePlate
@@ -34,6 +37,7 @@ from .shapes import ModeShapes, complete_shapes
 from .spatial import Disc, Polygon, Rectangle, spatial_factor, spatial_gram, spatial_norm
 from .sweep import SweepResult, sweep
 from .synthesis import HinfResult, check_assumptions, hinf_norm, hinfsyn
+from .trajectory import design_trajectory_feedforward
 from .wafer_stage import WaferStage
 
 __version__ = "0.1.0"
@@ -54,11 +58,13 @@ __all__ = [
     "default_reference_weight",
     "design_global_feedforward",
     "design_local_feedforward",
+    "design_trajectory_feedforward",
     "fit_modal",
     "hinf_norm",
     "hinfsyn",
     "load_design",
     "lowpass2",
+    "performance_limit",
     "preview_plant",
     "reference_weight",
     "spatial_factor",

@@ -74,12 +74,17 @@ _ELL = 1e-9
 class ForceSequence:
     """A precomputed feedforward: the force sequence itself, run by :func:`simulate`.
 
+    Stands in for a :class:`FeedforwardDesign` in the closed loop of paper
+    Sec. 5.2 (the forces are fed as they are, without preview shift).
+
     Parameters
     ----------
     u : array_like, shape (n_samples, n_u)
         Feedforward forces (N), one row per sample of the reference.
     Ts : float
         Sample time (s).
+    tau : int
+        Preview the sequence claims (0: it is already aligned with the reference).
 
     Raises
     ------
@@ -123,6 +128,8 @@ class ForceSequence:
 @dataclass(frozen=True)
 class PerformanceLimit:
     """The best figure any force sequence reaches on a truth (a convex program's optimum).
+
+    The floor against which the designs of paper Sec. 5.2 are judged.
 
     Attributes
     ----------
@@ -424,7 +431,7 @@ def _window(reference: Any, n: int) -> Any:
 def feedforward_for_forces(u: np.ndarray, truth_sensors: control.StateSpace,
                            feedback: control.StateSpace,
                            predictor: control.StateSpace) -> np.ndarray:
-    """The feedforward that makes the loop of :func:`simulate` produce the total forces ``u``.
+    """The feedforward that makes the loop of paper Sec. 5.2 produce the total forces ``u``.
 
     With ``u = u_ff + K (P u_ff - G u)`` (``G`` the truth on the local sensors,
     ``P`` the predictor, ``K`` the feedback): ``(I + K P) u_ff = (I + K G) u``.
@@ -443,6 +450,11 @@ def feedforward_for_forces(u: np.ndarray, truth_sensors: control.StateSpace,
     Returns
     -------
     numpy.ndarray, shape (n, n_u)
+
+    Raises
+    ------
+    InputError
+        On non-finite forces.
     """
     u = as_array("u", u, ndim=2)
     v = u + _dlsim(feedback, _dlsim(truth_sensors, u))
@@ -463,7 +475,7 @@ def performance_limit(stage: Any, reference: Any, rho: np.ndarray, *,
                       feedback: control.StateSpace | None = None,
                       predictor: Any = None, n_wafer: int = 24, horizon: float | None = None,
                       tol: float = 1e-6) -> PerformanceLimit:
-    """The best figure any force sequence reaches on the truth (issue 16, Build 1).
+    """The best figure any force sequence reaches on the truth (paper Sec. 5.2 setting).
 
     Minimises ``criterion`` (one of :data:`CRITERIA`) over every sequence of
     total actuator forces on the truth (all its modes) over the reference's

@@ -36,6 +36,7 @@ __all__ = [
     "RigidBodyFeedforward",
     "SimulationResult",
     "ForceSequence",
+    "control_layout",
     "PerformanceLimit",
     "feedback_controller",
     "local_predictor",
@@ -515,7 +516,7 @@ class RigidBodyFeedforward:
 
 
 def control_layout(stage: WaferStage, n_actuators: int = 4) -> dict[str, Any]:
-    """A control layout of 4, 6 or 8 actuators with as many local sensors.
+    """A control layout of 4, 6 or 8 actuators with as many local sensors (paper Fig. 2).
 
     The first ``n_actuators`` identification actuators (the 4 corner actuators,
     then the extra ones in order); sensors: the 4 corner sensors, then for each

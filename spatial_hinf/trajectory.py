@@ -38,7 +38,7 @@ __all__ = ["TrajectoryFeedforward", "design_trajectory_feedforward", "upper_resi
 
 @dataclass(frozen=True)
 class TrajectoryFeedforward(ForceSequence):
-    """A force sequence for one known reference and path, with what was solved.
+    """A force sequence for one known reference and path, with what was solved (Sec. 5.2).
 
     Run it like any design: :func:`spatial_hinf.simulation.simulate` calls
     :meth:`apply`, which returns the stored forces ``u``.
@@ -49,6 +49,8 @@ class TrajectoryFeedforward(ForceSequence):
         Feedforward forces (N).
     Ts : float
         Sample time.
+    tau : int
+        0: the forces are aligned with the reference (the preview is in the program).
     status : str
         Clarabel's status.
     solve_time : float
@@ -83,7 +85,7 @@ class TrajectoryFeedforward(ForceSequence):
 
 
 def upper_residual_field(fit: Any, inputs: Any = range(4), *, domain: Any = None) -> Any:
-    """The identified upper residual's quasi-static compliance as a field on the stage.
+    """The identified upper residual's quasi-static compliance as a field on the stage (eq. 3).
 
     ``D(rho) = D_res(rho) + sum_u A_u(rho) / omega_u^2`` (m/N): the static part of
     the upper residual of :func:`spatial_hinf.fit_modal` on the identification
@@ -127,6 +129,8 @@ def design_trajectory_feedforward(model: ModalModel, shapes: Any, reference: Any
                                   wafer_weight: float = 1e-3, force_rate: float = 0.0,
                                   n_wafer: int = 24, tol: float = 1e-6) -> TrajectoryFeedforward:
     """Forces for a known reference and point-of-interest path by convex optimisation.
+
+    The move and path of paper Sec. 5.2 (Fig. 10), known in advance.
 
     Minimises ``max_k |e_z(rho(k), k)| + wafer_weight * mean_k RMS_wafer(k)^2 +
     force_rate * mean_k ||Delta u(k)||^2`` (lengths in nm, forces in units of the

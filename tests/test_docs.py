@@ -147,7 +147,8 @@ EXTRA_MODULES = ("spatial_hinf.synthesis", "spatial_hinf.plate", "spatial_hinf.w
                  "spatial_hinf.sweep", "spatial_hinf.simulation", "spatial_hinf.plant",
                  "spatial_hinf.feedforward", "spatial_hinf.identification",
                  "spatial_hinf.shapes", "spatial_hinf.spatial", "spatial_hinf.modal",
-                 "spatial_hinf.plotting", "spatial_hinf.errors")
+                 "spatial_hinf.plotting", "spatial_hinf.errors", "spatial_hinf.limits",
+                 "spatial_hinf.trajectory")
 
 #: A citation of the paper or of a reference.
 CITATION = re.compile(
