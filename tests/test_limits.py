@@ -110,3 +110,28 @@ def test_bad_input(ws, case):
         performance_limit(ws, ref, rho, horizon=1e-4)
     with pytest.raises(InputError, match="r: expected a reference of 300 samples"):
         ForceSequence(np.zeros((300, 4)), Ts).apply(np.zeros(10))
+
+
+def test_control_layouts(ws):
+    from spatial_hinf.simulation import control_layout
+
+    for n in (4, 6, 8):
+        lay = control_layout(ws, n)
+        assert lay["actuator_xy"].shape == lay["sensor_xy"].shape == (n, 2)
+        assert len(set(lay["outputs"])) == n  # distinct sensors
+        np.testing.assert_array_equal(lay["sensor_xy"][:4], ws.local_sensor_xy)
+        # each extra sensor is the nearest identification sensor not used before it
+        for j in range(4, n):
+            d = np.linalg.norm(ws.ident_sensor_xy - lay["actuator_xy"][j], axis=1)
+            d[lay["outputs"][:j]] = np.inf
+            assert lay["outputs"][j] == int(d.argmin())
+    with pytest.raises(InputError, match="n_actuators: expected 4, 6 or 8"):
+        control_layout(ws, 5)
+
+
+def test_cli_rejects_other_actuator_counts(capsys):
+    from spatial_hinf.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["demo", "--actuators", "5"])
+    assert "invalid choice: 5" in capsys.readouterr().err
