@@ -74,3 +74,22 @@ def test_bad_input(exact):
         design_trajectory_feedforward("model", shapes, ref, rho, **kw)
     with pytest.raises(InputError, match="fit: expected a ModalFit with an upper residual"):
         upper_residual_field(SimpleNamespace(residual=None))
+
+
+def test_upper_residual_field_completes_the_static_compliance(exact):
+    ws = exact[0]
+    from spatial_hinf.spatial import Rectangle
+
+    xy = ws.ident_sensor_xy
+    # an affine compliance per actuator, split between the constant residual and one
+    # pseudo-mode's static part A_u / omega_u^2: the completion reproduces it everywhere
+    coef = np.array([[1.0, 2.0, -1.0, 0.5], [0.3, -0.2, 0.1, 0.0], [-0.4, 0.1, 0.2, 0.3]])
+    D = 1e-9 * np.column_stack([np.ones(len(xy)), xy]) @ coef
+    wu = 2 * np.pi * 2300.0
+    fit = SimpleNamespace(residual=0.5 * D, upper_modes=np.array([[2300.0, 0.01]]),
+                          upper_residues=(0.5 * D * wu ** 2)[None],
+                          model=SimpleNamespace(sensor_xy=xy))
+    field = upper_residual_field(fit, range(4), domain=Rectangle(0.0, 0.0, ws.lx, ws.ly))
+    pts = ws.wafer.quadrature("gauss", 6)[0]
+    want = 1e-9 * np.column_stack([np.ones(len(pts)), pts]) @ coef
+    np.testing.assert_allclose(field(pts), want, rtol=1e-6, atol=1e-15)
