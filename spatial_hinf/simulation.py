@@ -855,7 +855,9 @@ def _figure_overactuation(outdir: Any, over: dict[str, Any]) -> None:
                         label=name)
         # a zero limit (the point held exactly) is drawn at the axis floor
         vals = np.array([over[str(n)][lim] for n in ns])
-        ax.semilogy(ns, np.maximum(vals, 1e-12), "ks--", label="limit (any forces)")
+        ax.semilogy(ns, np.maximum(vals, 1e-12), "ks--",
+                    label="limit (any forces)" + ("; 0 drawn at 1e-12 m" if np.any(vals < 1e-12)
+                                                  else ""))
         ax.set(xlabel="control actuators", xticks=ns, ylabel=f"{key} [m]")
         ax.grid(True, which="both", alpha=0.3)
     axs[0].set_title("peak |e_z| at the point of interest")
