@@ -93,7 +93,10 @@ for n_act in (4, 8):
     sims = {"global": simulate(glob, ws, ref, rho, **kw),
             "trajectory": simulate(traj, ws, ref, rho, **kw),
             "trajectory + remainder": simulate(traj_r, ws, ref, rho, **kw)}
-    lims = {c: performance_limit(ws, ref, rho, criterion=c, **kw)
+    # fast mode: the limits over the first 12 ms only -- dropping later samples relaxes
+    # the programs, so they stay lower bounds of the full-horizon figures
+    lims = {c: performance_limit(ws, ref, rho, criterion=c, horizon=0.012 if FAST else None,
+                                 **kw)
             for c in ("peak_ez", "peak_wafer_rms")}
     rows[n_act] = (sims, lims, glob.gamma)
     print(f"{n_act} actuators: gamma {glob.gamma:.3g}")
