@@ -278,12 +278,11 @@ class _Program:
         self.F = _wafer_factor(Lw / c, w)
 
     # ---------------------------------------------------------------- pieces
-    def wafer_rows(self, ks: np.ndarray | None = None) -> sp.csr_matrix:
-        """``blockdiag(F)`` applied to ``y``: row block ``i`` is ``F y(ks[i])``."""
-        ks = np.arange(self.n) if ks is None else ks
-        n, nm = ks.size, self.nr + self.nf
+    def wafer_rows(self) -> sp.csr_matrix:
+        """``blockdiag(F)`` applied to ``y``: row block ``k`` is ``F y(k)``."""
+        n, nm = self.n, self.nr + self.nf
         rows = np.repeat(np.arange(n * nm).reshape(n, nm), nm, axis=1).reshape(n, nm, nm)
-        cols = np.repeat(self.ycols[ks, None, :], nm, axis=1)
+        cols = np.repeat(self.ycols[:, None, :], nm, axis=1)
         vals = np.broadcast_to(self.F, (n, nm, nm))
         return sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())),
                              shape=(n * nm, self.nvar))
@@ -302,19 +301,14 @@ class _Program:
     # ----------------------------------------------------------------- solve
     def solve(self, *, peak_ez: float = 0.0, peak_wafer_rms: float = 0.0,
               rms_wafer: float = 0.0, force_limit: float | None = None,
-              force_rate: float = 0.0, tol: float = 1e-6,
-              samples: np.ndarray | None = None,
-              sample_weights: np.ndarray | None = None) -> dict[str, Any]:
+              force_rate: float = 0.0, tol: float = 1e-6) -> dict[str, Any]:
         """Minimise a non-negative combination of the three figures (scaled units).
 
         ``peak_ez * t_ez + peak_wafer_rms * t_w + rms_wafer * mean_k ||F y(k)||^2
         + force_rate * mean_k ||u'(k+1) - u'(k)||^2`` subject to the dynamics and
-        ``|u| <= force_limit``; the peaks are taken over ``samples`` (default: all),
-        the mean of the wafer term is weighted by ``sample_weights`` (default: 1).
+        ``|u| <= force_limit``.
         """
         n, nu, nv = self.n, self.nu, self.nvar
-        ks = np.arange(n) if samples is None else np.asarray(samples, dtype=int)
-        nk = ks.size
         nt = int(peak_ez > 0) + int(peak_wafer_rms > 0)
         N = nv + nt
         q = np.zeros(N)
@@ -325,12 +319,11 @@ class _Program:
         j = nv
         if peak_ez > 0:
             # |Ez x| <= t: [Ez, -1; -Ez, -1] x <= 0
-            tcol = sp.csc_matrix((np.ones(nk), (np.arange(nk), np.full(nk, j - nv))),
-                                 shape=(nk, nt))
-            Ek = self.Ez[ks]
-            A_rows.append(sp.bmat([[Ek, -tcol], [-Ek, -tcol]]))
-            b_rows.append(np.zeros(2 * nk))
-            cones.append(clarabel_cone("nonneg", 2 * nk))
+            tcol = sp.csc_matrix((np.ones(n), (np.arange(n), np.full(n, j - nv))),
+                                 shape=(n, nt))
+            A_rows.append(sp.bmat([[self.Ez, -tcol], [-self.Ez, -tcol]]))
+            b_rows.append(np.zeros(2 * n))
+            cones.append(clarabel_cone("nonneg", 2 * n))
             q[j] = peak_ez
             j += 1
         if force_limit is not None:
@@ -341,22 +334,19 @@ class _Program:
             cones.append(clarabel_cone("nonneg", 2 * m))
         if peak_wafer_rms > 0:
             # one cone (t, F y(k)) per sample: rows k (nm + 1) and k (nm + 1) + 1 + i
-            # one cone (t, F y(k)) per sample: rows k (nm + 1) and k (nm + 1) + 1 + i
-            W = self.wafer_rows(ks).tocoo()
+            W = self.wafer_rows().tocoo()
             nm = self.nr + self.nf
             rows = (W.row // nm) * (nm + 1) + 1 + W.row % nm
-            Wc = sp.csc_matrix((-W.data, (rows, W.col)), shape=(nk * (nm + 1), N))
-            Tc = sp.csc_matrix((-np.ones(nk), (np.arange(nk) * (nm + 1), np.full(nk, j))),
-                               shape=(nk * (nm + 1), N))
+            Wc = sp.csc_matrix((-W.data, (rows, W.col)), shape=(n * (nm + 1), N))
+            Tc = sp.csc_matrix((-np.ones(n), (np.arange(n) * (nm + 1), np.full(n, j))),
+                               shape=(n * (nm + 1), N))
             A_rows.append(Wc + Tc)
-            b_rows.append(np.zeros(nk * (nm + 1)))
-            cones += [clarabel_cone("soc", nm + 1)] * nk
+            b_rows.append(np.zeros(n * (nm + 1)))
+            cones += [clarabel_cone("soc", nm + 1)] * n
             q[j] = peak_wafer_rms
             j += 1
         if rms_wafer > 0:
             W = self.wafer_rows()
-            if sample_weights is not None:
-                W = sp.diags(np.repeat(np.sqrt(sample_weights), self.nr + self.nf)) @ W
             Pblocks.append((2.0 * rms_wafer / n) * (W.T @ W))
         if force_rate > 0:
             m = (n - 1) * nu
