@@ -454,13 +454,13 @@ def run_config(cfg: StudyConfig, *, out: Any = None, json_metrics: bool = True,
     from .identification import fit_modal
     from .shapes import complete_shapes
     from .simulation import (
-        _report,
         feedback_controller,
         local_predictor,
         physical_floor,
         point_of_interest,
         point_to_point,
         simulate,
+        write_report,
     )
     from .spatial import Rectangle
 
@@ -521,7 +521,7 @@ def run_config(cfg: StudyConfig, *, out: Any = None, json_metrics: bool = True,
         glob.export(outdir / f"{stem}.json")
         if figures:
             _figures(outdir, frf, fit, shapes, stage, sims, floor, progress)
-        _report(outdir / "report.md", metrics, fit, glob)
+        write_report(outdir / "report.md", metrics, fit, glob)
         src = cfg.get("data", "source")
         what = {"benchmark": "a simulated measurement of the benchmark plate",
                 "frf": f"the FRF file {cfg.get('data', 'file')}",
@@ -550,8 +550,8 @@ def _metrics(sims: dict, floor: dict, glob: Any, fit: Any, truth: Any,
                          for name, s in sims.items()}
     m["ratio_peak_ez"] = g["peak_ez"] / lo["peak_ez"]
     m["ratio_rms_wafer"] = g["rms_wafer"] / lo["rms_wafer"]
-    m["floor_peak_ez"] = floor["peak_ez"]
-    m["floor_ratio"] = floor["peak_ez"] / lo["peak_ez"]
+    m["quasi_static_peak_ez"] = floor["peak_ez"]
+    m["quasi_static_ratio"] = floor["peak_ez"] / lo["peak_ez"]
     m["gamma_global"] = glob.gamma
     m["dc_error_global"] = glob.dc_error
     m["identification_error"] = float(fit.error)

@@ -31,7 +31,7 @@ import numpy as np
 from ._files import atomic_write, digest, output_path, read_npz
 from ._validate import as_array, as_points, check_positive, fail
 from .errors import CertificateError
-from .lti import bilinear_c2d, dc_gain, dlsim, make_ss, p11_peak, spectral_bound, ss_data
+from .lti import bilinear_c2d, dc_gain, dlsim, inverse, make_ss, p11_peak, spectral_bound, ss_data
 from .modal import ModalModel
 from .plant import (
     GeneralizedPlant,
@@ -85,13 +85,6 @@ def default_reference_weight() -> control.StateSpace:
     return reference_weight(1000.0, *DEFAULT_BOOST)
 
 
-def _inverse(sys: control.StateSpace) -> control.StateSpace:
-    """Inverse of a biproper system ``(A, B, C, D)`` with invertible ``D``."""
-    a, b, c, d = ss_data(sys)
-    di = np.linalg.inv(d)
-    return make_ss(a - b @ di @ c, b @ di, -di @ c, di, sys.dt)
-
-
 def _weights(W_r0: Any, paper_weights: bool, Ts: float) -> tuple[Any, Any, Any]:
     """``(W_f, W_u, prefilter)`` in discrete time for the tracking plant."""
     if W_r0 is not None:
@@ -106,7 +99,7 @@ def _weights(W_r0: Any, paper_weights: bool, Ts: float) -> tuple[Any, Any, Any]:
     b = bd
     for _ in range(order - 1):
         b = b * bd
-    return lp * b, lp, _inverse(b)
+    return lp * b, lp, inverse(b)
 
 
 # ----------------------------------------------------------------- the design

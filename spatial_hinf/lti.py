@@ -49,6 +49,7 @@ __all__ = [
     "controller_to",
     "dc_gain",
     "dlsim",
+    "inverse",
     "dt_compatible",
     "eig_bound",
     "p11_peak",
@@ -452,3 +453,11 @@ def d22_loop_shift(k: tuple, d22: np.ndarray) -> tuple:
     e = np.linalg.inv(np.eye(dk.shape[0]) + dk @ d22)
     return (ak - bk @ d22 @ e @ ck, bk @ (np.eye(d22.shape[0]) - d22 @ e @ dk), e @ ck,
             e @ dk)
+
+
+def inverse(sys: control.StateSpace) -> control.StateSpace:
+    """Inverse of a biproper system ``(A, B, C, D)`` with invertible ``D``:
+    ``(A - B D^-1 C, B D^-1, -D^-1 C, D^-1)``."""
+    a, b, c, d = ss_data(sys)
+    di = np.linalg.inv(d)
+    return make_ss(a - b @ di @ c, b @ di, -di @ c, di, sys.dt)
