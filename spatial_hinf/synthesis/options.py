@@ -41,10 +41,12 @@ class SynthesisOptions:
         First relative ``eps`` of the regularised Riccati strategy for singular problems
         (``z`` augmented by ``eps u``, ``y`` by ``eps w``): the regularised optimum exceeds
         the true one by O(eps) while the central controller's gain grows like 1/eps, so
-        ``eps`` is decreased geometrically from here while the certified norm improves.
+        ``eps`` is decreased geometrically from here, and the best certified controller of
+        the whole range is kept.
     regularisation_steps : int
-        Bound on the number of ``eps`` values of that decrease (factor ``10^-1/2`` each:
-        the default 9 reaches 1e-4 times the first).
+        Number of ``eps`` values of that decrease (factor ``10^-1/2`` each: the default 13
+        spans 1e-2 to 1e-8, the range in which ``eps`` is above rounding and the central
+        controller's ``1/eps`` gain still evaluates).
     domain : {"auto", "continuous", "discrete"}
         Domain in which LMIs are posed for discrete plants (``"auto"``: continuous
         through the exact bilinear map first, then discrete); for continuous plants
@@ -89,7 +91,7 @@ class SynthesisOptions:
     gamma_tol: float = 1e-4
     cert_tol: float = 1e-4
     regularisation: float = 1e-2
-    regularisation_steps: int = 9
+    regularisation_steps: int = 13
     domain: str = "auto"
     structure: str = "auto"
     max_levels: int = 60

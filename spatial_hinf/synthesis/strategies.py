@@ -161,21 +161,18 @@ def _riccati_image(pt: Partition, opts: SynthesisOptions, tol: float):
 
 
 def _riccati_regularised(pt: Partition, opts: SynthesisOptions, tol: float):
-    """Regularised search, ``eps`` decreased by ``10^-1/2`` while the certified norm
-    improves by more than ``tol`` (the regularised optimum falls like O(eps) towards the
-    infimum while the central controller's gain grows like 1/eps and its certificate
-    eventually fails)."""
-    best, levels, names, worse = None, 0, (), 0
+    """Regularised searches over the bounded geometric range of ``eps`` (factor
+    ``10^-1/2``, :attr:`SynthesisOptions.regularisation_steps` values), the best certified
+    controller kept. The regularised optimum falls like O(eps) towards the infimum while
+    the central controller's gain grows like 1/eps, so the certified norm is not monotone
+    in ``eps``: no early stop, every controller is an upper bound on the true problem."""
+    best, levels, names = None, 0, ()
     for j in range(opts.regularisation_steps):
         eps = opts.regularisation * 10.0 ** (-0.5 * j)
         res, names = riccati_search(pt, opts, tol, eps)
         levels += res.levels if res is not None else 0
-        if res is not None and (best is None or res.norm < best.norm * (1.0 - tol)):
-            best, worse = res, 0
-        else:
-            worse += 1
-            if worse == 2 and best is not None:
-                break
+        if res is not None and (best is None or res.norm < best.norm):
+            best = res
     if best is None:
         raise SolverError("no regularised level certified")
     return best.controller, best.norm, None, "feasible", levels, names
