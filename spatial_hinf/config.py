@@ -455,6 +455,7 @@ def run_config(cfg: StudyConfig, *, out: Any = None, json_metrics: bool = True,
     from .shapes import complete_shapes
     from .simulation import (
         feedback_controller,
+        layout_beyond,
         local_predictor,
         physical_floor,
         point_of_interest,
@@ -508,8 +509,18 @@ def run_config(cfg: StudyConfig, *, out: Any = None, json_metrics: bool = True,
     pred = local_predictor(fit, glob.Ts, outputs=sen, inputs=act)
     sims = {name: simulate(d, truth, ref, rho, feedback=fb, predictor=pred)
             for name, d in (("global", glob), ("local", loc))}
+    st = None
+    if truth is stage:
+        # a plate truth: also the trajectory-aware design and the limits of the layout
+        lay = {"inputs": act, "outputs": sen,
+               "actuator_xy": np.asarray(stage.local_actuator_xy, dtype=float),
+               "sensor_xy": np.asarray(stage.local_sensor_xy, dtype=float)}
+        kw_sim = {"feedback": fb, "predictor": pred, "actuator_xy": lay["actuator_xy"],
+                  "sensor_xy": lay["sensor_xy"]}
+        st = layout_beyond(stage, fit, shapes, ref, rho, lay, kw_sim,
+                           {"global": glob, "local": loc, "sims": sims}, progress)
     floor = physical_floor(truth, ref, rho)
-    metrics = _metrics(sims, floor, glob, fit, truth, cfg)
+    metrics = _metrics(sims, floor, glob, fit, truth, cfg, st)
     metrics["wall_time_s"] = time.perf_counter() - t0
     if out is not None:
         outdir = Path(out)
@@ -538,16 +549,21 @@ def run_config(cfg: StudyConfig, *, out: Any = None, json_metrics: bool = True,
 
 
 def _metrics(sims: dict, floor: dict, glob: Any, fit: Any, truth: Any,
-             cfg: StudyConfig) -> dict[str, Any]:
-    """The metrics of :func:`spatial_hinf.simulation.run_study`, key for key."""
+             cfg: StudyConfig, st: dict | None = None) -> dict[str, Any]:
+    """The metrics of :func:`spatial_hinf.simulation.run_study`, key for key (with the
+    trajectory-aware design and the limits when the layout's study ``st`` has them)."""
     nr = truth.truth_model(sensor_xy=truth.local_sensor_xy,
                            actuator_xy=truth.local_actuator_xy).n_rigid
     nf = min(int(cfg.require("identification", "n_flex")), sims["global"].mode_contrib.shape[1]
              - nr)
     g, lo = sims["global"].metrics, sims["local"].metrics
-    m: dict[str, Any] = {name: {k: s.metrics[k] for k in ("peak_ez", "rms_ez", "peak_local",
-                                                          "rms_wafer")}
-                         for name, s in sims.items()}
+    if st is not None:
+        from .simulation import layout_metrics
+
+        m: dict[str, Any] = layout_metrics(st)
+    else:
+        m = {name: {k: s.metrics[k] for k in ("peak_ez", "rms_ez", "peak_local", "rms_wafer")}
+             for name, s in sims.items()}
     m["ratio_peak_ez"] = g["peak_ez"] / lo["peak_ez"]
     m["ratio_rms_wafer"] = g["rms_wafer"] / lo["rms_wafer"]
     m["quasi_static_peak_ez"] = floor["peak_ez"]
@@ -560,6 +576,8 @@ def _metrics(sims: dict, floor: dict, glob: Any, fit: Any, truth: Any,
     bench = cfg.get("data", "source") == "benchmark"
     m["seed"] = cfg.get("data", "seed", 0) if bench else None
     m["noise"] = cfg.get("data", "noise", 0.01) if bench else float("nan")
+    if st is not None:
+        m["actuators"] = len(st["layout"]["inputs"])
     return m
 
 

@@ -560,25 +560,65 @@ def _layout_study(ws: WaferStage, fit: Any, shapes: Any, ref: Reference, rho: np
                   n_actuators: int, progress: Any) -> dict[str, Any]:
     """Designs (global, local, trajectory-aware), their runs on the truth and the limits."""
     from .feedforward import design_global_feedforward, design_local_feedforward
-    from .limits import CRITERIA
-    from .spatial import Rectangle
-    from .trajectory import design_trajectory_feedforward, upper_residual_field
 
     lay = control_layout(ws, n_actuators)
     model = fit.model.select(inputs=lay["inputs"])
     glob = design_global_feedforward(model, shapes, ws.wafer, Ts=ref.Ts)
     loc = design_local_feedforward(model, lay["sensor_xy"], Ts=ref.Ts)
+    fb = feedback_controller(model, lay["sensor_xy"], ref.Ts)
+    pred = local_predictor(fit, ref.Ts, outputs=lay["outputs"], inputs=lay["inputs"])
+    kw = {"feedback": fb, "predictor": pred, "actuator_xy": lay["actuator_xy"],
+          "sensor_xy": lay["sensor_xy"]}
+    sims = {name: simulate(d, ws, ref, rho, **kw) for name, d in (("global", glob), ("local", loc))}
+    return layout_beyond(ws, fit, shapes, ref, rho, lay, kw,
+                         {"global": glob, "local": loc, "sims": sims}, progress)
+
+
+def layout_beyond(ws: WaferStage, fit: Any, shapes: Any, ref: Reference, rho: np.ndarray,
+                  lay: dict[str, Any], kw: dict[str, Any], st: dict[str, Any],
+                  progress: Any) -> dict[str, Any]:
+    """The trajectory-aware design, its run on the truth, the limits and the diagnosis.
+
+    Completes a layout's study ``st`` (its global and local designs and their runs) for
+    the layout ``lay`` (``inputs``, ``outputs``, ``actuator_xy``, ``sensor_xy``) with the
+    simulation keywords ``kw``; the paper's Sec. 5.2 setting, beyond the paper.
+
+    Parameters
+    ----------
+    ws : WaferStage
+        The truth (a benchmark-like plate).
+    fit : ModalFit
+        The identification.
+    shapes : ModeShapes
+        The completed mode shapes.
+    ref : Reference
+        The move.
+    rho : numpy.ndarray
+        The point of interest's path.
+    lay, kw : dict
+        Layout and the keywords of :func:`simulate`.
+    st : dict
+        ``global``, ``local`` and ``sims`` of the layout (extended in place).
+    progress : callable
+        Progress lines.
+
+    Returns
+    -------
+    dict
+        ``st`` with ``layout``, ``trajectory``, its run, ``limits`` and ``diagnosis``.
+    """
+    from .limits import CRITERIA
+    from .spatial import Rectangle
+    from .trajectory import design_trajectory_feedforward, upper_residual_field
+
+    n_actuators = len(lay["inputs"])
+    model = fit.model.select(inputs=lay["inputs"])
     res = upper_residual_field(fit, lay["inputs"], domain=Rectangle(0.0, 0.0, ws.lx, ws.ly))
     progress(f"   {n_actuators} actuators: trajectory-aware design (convex program on the "
              "identified model)")
     traj = design_trajectory_feedforward(model, shapes, ref, rho, domain=ws.wafer, residual=res,
                                          force_limit=TRAJECTORY_FORCE_LIMIT)
-    fb = feedback_controller(model, lay["sensor_xy"], ref.Ts)
-    pred = local_predictor(fit, ref.Ts, outputs=lay["outputs"], inputs=lay["inputs"])
-    kw = {"feedback": fb, "predictor": pred, "actuator_xy": lay["actuator_xy"],
-          "sensor_xy": lay["sensor_xy"]}
-    sims = {name: simulate(d, ws, ref, rho, **kw)
-            for name, d in (("global", glob), ("local", loc), ("trajectory", traj))}
+    st["sims"]["trajectory"] = simulate(traj, ws, ref, rho, **kw)
     # the limits need the move and its settling only: a window is a relaxation
     horizon = ref.t[np.flatnonzero(ref.v)[-1]] + 0.01
     progress(f"   {n_actuators} actuators: performance limits on the truth "
@@ -586,9 +626,9 @@ def _layout_study(ws: WaferStage, fit: Any, shapes: Any, ref: Reference, rho: np
     limits = {c: performance_limit(ws, ref, rho, criterion=c, actuator_xy=lay["actuator_xy"],
                                    sensor_xy=lay["sensor_xy"], horizon=horizon)
               for c in CRITERIA}
-    return {"layout": lay, "global": glob, "local": loc, "trajectory": traj, "sims": sims,
-            "limits": limits, "diagnosis": _trajectory_diagnosis(ws, model, shapes, ref, rho, lay,
-                                                                 kw)}
+    st.update({"layout": lay, "trajectory": traj, "limits": limits,
+               "diagnosis": _trajectory_diagnosis(ws, model, shapes, ref, rho, lay, kw)})
+    return st
 
 
 def _trajectory_diagnosis(ws: WaferStage, model: ModalModel, shapes: Any, ref: Reference,
@@ -631,8 +671,21 @@ def _trajectory_diagnosis(ws: WaferStage, model: ModalModel, shapes: Any, ref: R
 _DESIGN_KEYS = ("peak_ez", "rms_ez", "peak_local", "rms_wafer", "peak_wafer_rms", "peak_force")
 
 
-def _layout_metrics(st: dict[str, Any]) -> dict[str, Any]:
-    """The metrics of one layout: every design's figures and the three limits."""
+def layout_metrics(st: dict[str, Any]) -> dict[str, Any]:
+    """The metrics of one layout (:func:`layout_beyond`'s study): every design's figures
+    and the three limits (paper Sec. 5.2 figures, beyond the paper).
+
+    Parameters
+    ----------
+    st : dict
+        A layout's study.
+
+    Returns
+    -------
+    dict
+        Per design its figures; ``limit_*``, ``limits``, ``trajectory_design``,
+        ``trajectory_diagnosis``, ``gamma_global`` and ``certificate_global``.
+    """
     m: dict[str, Any] = {name: {k: s.metrics[k] for k in _DESIGN_KEYS}
                          for name, s in st["sims"].items()}
     for c, lim in st["limits"].items():
@@ -728,7 +781,7 @@ def run_study(*, seed: int = 0, noise: float = 0.01, out: Any = None, json_metri
     nr = ws.truth_model().n_rigid
     budget = {name: {f"mode_{i + 1}": float(np.max(np.abs(s.mode_contrib[:, i])))
                      for i in range(nr, nr + 6)} for name, s in sims.items()}
-    metrics: dict[str, Any] = _layout_metrics(main)
+    metrics: dict[str, Any] = layout_metrics(main)
     metrics["ratio_peak_ez"] = sims["global"].metrics["peak_ez"] / sims["local"].metrics["peak_ez"]
     metrics["ratio_rms_wafer"] = (sims["global"].metrics["rms_wafer"]
                                   / sims["local"].metrics["rms_wafer"])
@@ -744,7 +797,7 @@ def run_study(*, seed: int = 0, noise: float = 0.01, out: Any = None, json_metri
         for n_a in compare_actuators:
             if n_a not in layouts:
                 layouts[n_a] = _layout_study(ws, fit, shapes, ref, rho, n_a, progress)
-        metrics["overactuation"] = {str(n_a): _layout_metrics(layouts[n_a])
+        metrics["overactuation"] = {str(n_a): layout_metrics(layouts[n_a])
                                     for n_a in compare_actuators}
     metrics["wall_time_s"] = _time.perf_counter() - t0
     if out is not None:

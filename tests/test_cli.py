@@ -222,17 +222,14 @@ def test_study_reproduces_demo(tmp_path, capsys):
             yield from flat(v, f"{p}{k}.") if isinstance(v, dict) else [(p + k, v)]
 
     fa, fb = dict(flat(a)), dict(flat(b))
-    # the demo also runs the trajectory-aware design and the limits of the layout (issue 16),
-    # which the configured study does not compute yet: every metric the study reports is
-    # the demo's to 1e-9
-    assert set(fb) <= set(fa), set(fb) - set(fa)
-    assert {k.split(".")[0] for k in set(fa) - set(fb)} <= {
-        "trajectory", "trajectory_design", "trajectory_diagnosis", "limits", "limit_peak_ez",
-        "limit_peak_wafer_rms", "limit_rms_wafer", "ratio_trajectory_global_peak_ez",
-        "certificate_global", "actuators", "global", "local", "error_budget_peak_m"}
-    for k, v in fb.items():
-        if k != "wall_time_s":
-            assert math.isclose(v, fa[k], rel_tol=1e-9), k
+    assert set(fa) == set(fb), set(fa) ^ set(fb)
+    for k, v in fa.items():
+        if k == "wall_time_s" or k.endswith("solve_time_s"):
+            continue
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and v is not None:
+            assert math.isclose(v, fb[k], rel_tol=1e-9), k
+        else:
+            assert v == fb[k], k
     for f in ("controller.npz", "controller.mat", "controller.json", "report.md"):
         assert (tmp_path / "study" / f).is_file()
 
