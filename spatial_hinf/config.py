@@ -586,6 +586,7 @@ def _figures(outdir: Path, frf: Any, fit: Any, shapes: Any, stage: Any, sims: di
     """The study's figures (paper Figs. 8-12) for any layout and region."""
     try:
         from .plotting import COLORS, require_matplotlib
+        from .simulation import figure_reference
 
         plt = require_matplotlib()
     except ImportError:
@@ -623,16 +624,7 @@ def _figures(outdir: Path, frf: Any, fit: Any, shapes: Any, stage: Any, sims: di
         fig.savefig(outdir / "fig09_mode_shapes.png", dpi=110)
         plt.close(fig)
     s0 = next(iter(sims.values()))
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
-    a1.plot(s0.t, s0.r * 1e3, "k")
-    a1.set(ylabel="r_z [mm]", title="Reference and point of interest (Fig. 10)")
-    a2.plot(s0.t, s0.rho[:, 0], label="x")
-    a2.plot(s0.t, s0.rho[:, 1], label="y")
-    a2.set(xlabel="time [s]", ylabel="rho [m]")
-    a2.legend()
-    fig.tight_layout()
-    fig.savefig(outdir / "fig10_reference.png", dpi=110)
-    plt.close(fig)
+    figure_reference(outdir, s0)
     fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8, 7))
     for name, s in sims.items():
         axs[0].plot(s.t, np.max(np.abs(s.e_local), axis=1) * 1e9, color=COLORS[name], lw=1,

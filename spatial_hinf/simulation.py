@@ -851,17 +851,7 @@ def _figures(outdir: Any, ws: WaferStage, frf: Any, fit: Any, shapes: Any,
     fig.savefig(outdir / "fig09_mode_shapes.png", dpi=110)
     plt.close(fig)
     s0 = next(iter(sims.values()))
-    # Fig. 10: reference and point of interest
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
-    a1.plot(s0.t, s0.r * 1e3, "k")
-    a1.set_ylabel("r_z [mm]")
-    a2.plot(s0.t, s0.rho[:, 0], label="x")
-    a2.plot(s0.t, s0.rho[:, 1], label="y")
-    a2.set(xlabel="time [s]", ylabel="rho [m]")
-    a2.legend()
-    fig.tight_layout()
-    fig.savefig(outdir / "fig10_reference.png", dpi=110)
-    plt.close(fig)
+    figure_reference(outdir, s0)
     # Fig. 11: local errors; Fig. 12: e_z
     fig, axs = plt.subplots(2, 2, sharex=True, figsize=(10, 5.5))
     for k, ax in enumerate(axs.ravel()):
@@ -918,6 +908,31 @@ def _figure_overactuation(outdir: Any, over: dict[str, Any]) -> None:
     axs[0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(outdir / "fig13_overactuation.png", dpi=110)
+    plt.close(fig)
+
+
+def figure_reference(outdir: Any, sim: Any) -> None:
+    """Write ``fig10_reference.png``: the move ``r_z`` and the point of interest's path
+    ``rho(t)`` of a simulation (paper Fig. 10).
+
+    Parameters
+    ----------
+    outdir : pathlib.Path
+        Output directory.
+    sim : Simulation
+        Any run of the study (they share the reference and the path).
+    """
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
+    a1.plot(sim.t, sim.r * 1e3, "k")
+    a1.set(ylabel="r_z [mm]", title="Reference and point of interest (Fig. 10)")
+    a2.plot(sim.t, sim.rho[:, 0], label="x")
+    a2.plot(sim.t, sim.rho[:, 1], label="y")
+    a2.set(xlabel="time [s]", ylabel="rho [m]")
+    a2.legend()
+    fig.tight_layout()
+    fig.savefig(outdir / "fig10_reference.png", dpi=110)
     plt.close(fig)
 
 

@@ -142,7 +142,7 @@ def riccati_search(pt: Partition, opts: SynthesisOptions, tol: float, eps: float
     return res, chain.names
 
 
-def _riccati_regular(pt: Partition, opts: SynthesisOptions, tol: float):
+def _riccati_regular(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict):
     res, names = riccati_search(pt, opts, tol)
     if res is None:
         raise SolverError("no level certified" + _last(res))
@@ -151,16 +151,16 @@ def _riccati_regular(pt: Partition, opts: SynthesisOptions, tol: float):
             res.levels, names)
 
 
-def _riccati_image(pt: Partition, opts: SynthesisOptions, tol: float):
+def _riccati_image(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict):
     """The discrete search on the Tustin image of a singular continuous plant. The image is
     regular (``D12 = P12(tw)``) but keeps ``P12``'s zero at ``s = infinity``, now at
     ``z = -1`` on the unit circle, outside the assumptions of the discrete theorem: its
     certified controllers are valid, its rejections bound nothing."""
-    k, norm, _, _, levels, names = _riccati_regular(pt, opts, tol)
+    k, norm, _, _, levels, names = _riccati_regular(pt, opts, tol, memo)
     return k, norm, None, "feasible", levels, names
 
 
-def _riccati_regularised(pt: Partition, opts: SynthesisOptions, tol: float):
+def _riccati_regularised(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict):
     """Regularised searches over the bounded geometric range of ``eps`` (factor
     ``10^-1/2``, :attr:`SynthesisOptions.regularisation_steps` values), the best certified
     controller kept. The regularised optimum falls like O(eps) towards the infimum while
@@ -212,9 +212,12 @@ def _lmi_in(coordinates: str, one_matrix: bool) -> Callable[..., tuple]:
     optimum is the full-information one), else the elimination LMIs of Gahinet & Apkarian
     (1994)."""
 
-    def solve(pt: Partition, opts: SynthesisOptions, tol: float) -> tuple:
+    def solve(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict) -> tuple:
         chain = Chain()
-        pre = _predesign(pt, opts)
+        # rows of one domain share its plant and hence its pre-design
+        if ("predesign", id(pt)) not in memo:
+            memo[("predesign", id(pt))] = _predesign(pt, opts)
+        pre = memo[("predesign", id(pt))]
         g0 = 1.0 if pre is None else pre.norm
         work = pt
         if coordinates == "gramian" and pre is not None:
@@ -287,7 +290,7 @@ class Strategy:
     method: str
     domain: str
     applies: Callable[[Partition, SynthesisOptions], bool]
-    solve: Callable[[Partition, SynthesisOptions, float], tuple]
+    solve: Callable[[Partition, SynthesisOptions, float, dict], tuple]
     when: str
 
 
@@ -380,6 +383,8 @@ def run_table(P: Any, nmeas: int, ncon: int, opts: SynthesisOptions):
     best: tuple | None = None
     lower: float | None = None
     tol = opts.gamma_tol
+    domains: dict[str, Any] = {}
+    memo: dict[Any, Any] = {}  # per-call results shared by rows (the LMI pre-design)
     for s in STRATEGIES:
         if s.method != opts.method or len(attempts) >= opts.max_attempts:
             continue
@@ -389,11 +394,13 @@ def run_table(P: Any, nmeas: int, ncon: int, opts: SynthesisOptions):
             break
         t1 = time.perf_counter()
         try:
-            dom = _domain_chain(pt, s.domain)
+            if s.domain not in domains:  # each domain's exact chain once per call
+                domains[s.domain] = _domain_chain(pt, s.domain)
+            dom = domains[s.domain]
             if dom is None or not s.applies(dom[1], opts):
                 continue
             chain, work = dom
-            k, claimed, low, status, levels, names = s.solve(work, opts, tol)
+            k, claimed, low, status, levels, names = s.solve(work, opts, tol, memo)
             k = chain.invert(k)
             f = chain.level_factor
             cand = Candidate(k, claimed * f, None if low is None else low * f, status, levels,
