@@ -16,11 +16,13 @@ General (output-feedback) plants, :func:`lmi_continuous`:
    re-solved (at most ``max_rebalance`` times) in the state coordinates where the
    previous ``(R, S)`` are equal and diagonal, while that lowers gamma and the spread,
    then (at most as often again) while it lowers gamma alone;
-2. the controller at ``g1 = g (1 + delta)``, ``delta`` from ``gamma_tol / 2`` growing
-   geometrically: the centred change-of-variables LMI (Scherer, Gahinet & Chilali 1997)
-   with the controller by explicit formulas; if that misses ``gamma_tol``, also the
-   controller LMI on the closed-loop Lyapunov matrix built from centred ``(R, S)``.
-   The best controller whose closed loop verifiably achieves its level is returned.
+2. the controller at ``g1 = g (1 + delta)``: the centred change-of-variables LMI
+   (Scherer, Gahinet & Chilali 1997) with the controller by explicit formulas, at the
+   smallest ``delta`` (from ``gamma_tol / 2``, growing geometrically) whose controller
+   verifies, then towards ``g`` by a homotopy in coordinates that follow the growth of
+   ``(X, Y)``; if that misses ``gamma_tol``, also the controller LMI on the closed-loop
+   Lyapunov matrix built from centred ``(R, S)``. The best controller whose closed loop
+   verifiably achieves its level is returned.
 
 Disturbance-feedforward plants (``D21`` invertible, ``A - B1 D21^{-1} C2`` stable; the
 preview feedforward plant of paper eq. (9) with ``y = w``): the output-feedback optimum
@@ -684,15 +686,17 @@ def lmi_df_discrete(pt: Partition, di: np.ndarray, *, solver: str = "CLARABEL",
 
 
 def _backoff_scan(pt: Partition, solver: str, gopt: float, gamma_tol: float, discrete: bool,
-                  good: float, rs_bound: float):
-    """Centred change-of-variables controllers at ``gopt (1 + delta)``, ``delta`` from
-    ``gamma_tol / 2`` growing 4x (the solver's ``gopt`` may be slightly optimistic), up to
-    2e-2 and three verified controllers (the achieved norm is not monotone in ``delta``),
-    or until one reaches ``good``. Returns ``(best, start, last error, iterations)``,
-    ``start = (delta, X, Y)`` of the best."""
-    best, start, last, it2, found = None, None, None, 0, 0
+                  rs_bound: float):
+    """The first centred change-of-variables controller that verifies, at ``gopt (1 +
+    delta)`` with ``delta`` from ``gamma_tol / 2`` growing 4x up to 2e-2 (the solver's
+    ``gopt`` may be slightly optimistic, and the centring LMI is only strictly feasible
+    some way above the optimum). The smallest verified back-off is the start of
+    :func:`_homotopy`, which approaches the optimum from there in coordinates that follow
+    the growth of ``(X, Y)``. Returns ``(best, start, last error, iterations)``, ``start =
+    (delta, X, Y)``."""
+    last, it2 = None, 0
     delta = 0.5 * gamma_tol
-    while (best is None or best[8] > good) and delta <= 2e-2 and found < 3:
+    while delta <= 2e-2:
         g1 = max(gopt, ZERO_OPTIMUM) * (1.0 + delta)
         try:
             ak, bk, ck, dk, tv, st3, i3, xv, yv = _cov_controller(pt, solver, g1, rs_bound,
@@ -700,15 +704,12 @@ def _backoff_scan(pt: Partition, solver: str, gopt: float, gamma_tol: float, dis
             it2 += i3
             nrm = _verified(pt, (ak, bk, ck, dk), g1)
             if nrm is not None:
-                found += 1
-                if best is None or nrm < best[8]:
-                    best, start = (ak, bk, ck, dk, g1, tv, st3, 0, nrm), (delta, xv, yv)
-            else:
-                last = SolverError(f"reconstructed controller misses gamma = {g1:.8g}")
+                return (ak, bk, ck, dk, g1, tv, st3, 0, nrm), (delta, xv, yv), last, it2
+            last = SolverError(f"reconstructed controller misses gamma = {g1:.8g}")
         except (SolverError, InfeasibleError) as exc:
             last = exc
         delta *= 4.0
-    return best, start, last, it2
+    return None, None, last, it2
 
 
 def _homotopy(pt: Partition, solver: str, gopt: float, gamma_tol: float, discrete: bool,
@@ -802,8 +803,7 @@ def _reconstruct(pt: Partition, r: np.ndarray, s: np.ndarray, gopt: float, st1: 
     # centring bound relative to the (balanced) solution's scale
     rs_bound = 1e2 * max(float(np.max(np.linalg.eigvalsh(r))),
                          float(np.max(np.linalg.eigvalsh(s))), 1.0)
-    best, start, last, it2 = _backoff_scan(pt, solver, gopt, gamma_tol, discrete, good,
-                                           rs_bound)
+    best, start, last, it2 = _backoff_scan(pt, solver, gopt, gamma_tol, discrete, rs_bound)
     if start is not None:
         best, last_h, it_h = _homotopy(pt, solver, gopt, gamma_tol, discrete, good, best, start)
         last, it2 = last_h or last, it2 + it_h

@@ -380,6 +380,12 @@ def _lmi_domain(which: str) -> Callable[[Partition, SynthesisOptions], bool]:
 
 
 #: The strategies, in the order they are tried (``hinfsyn`` runs the rows of its method).
+#: Per domain, the rows cheapest per certified answer come first (the continuous-time LMIs
+#: of a discrete plant's bilinear image have blocks half the size of the discrete ones).
+#: A second set of coordinates in the same domain is tried only for regular plants: there
+#: the optimum is attained, so another conditioning of the same SDP can still move the
+#: answer; for a singular plant (R, S) grow without bound towards the infimum in any
+#: coordinates, and the other domain's row is the one that sees a different problem.
 STRATEGIES: tuple[Strategy, ...] = (
     Strategy("riccati-discrete", "riccati", "native", lambda pt, o: pt.discrete and _regular(pt, o),
              _riccati_regular, "discrete plant, D12/D21 of full rank"),
@@ -403,16 +409,15 @@ STRATEGIES: tuple[Strategy, ...] = (
              "disturbance-feedforward plant, the other coordinates"),
     Strategy("lmi-df-bilinear", "lmi", "bilinear", _df, _lmi_in("gramian", True),
              "discrete disturbance-feedforward plant, the one-matrix LMI in continuous time"),
-    Strategy("lmi-bilinear", "lmi", "bilinear", _lmi_domain("continuous"),
-             _lmi_in("gramian", False), "discrete plant, LMIs in continuous time"),
     Strategy("lmi-bilinear-balanced", "lmi", "bilinear", _lmi_domain("continuous"),
-             _lmi_in("balanced", False), "discrete plant, continuous time, the other coordinates"),
+             _lmi_in("balanced", False), "discrete plant, LMIs in continuous time"),
     Strategy("lmi-discrete", "lmi", "native",
              lambda pt, o: pt.discrete and _lmi_domain("discrete")(pt, o),
              _lmi_in("gramian", False), "discrete plant, LMIs in discrete time"),
     Strategy("lmi-discrete-balanced", "lmi", "native",
-             lambda pt, o: pt.discrete and _lmi_domain("discrete")(pt, o),
-             _lmi_in("balanced", False), "discrete plant, discrete time, the other coordinates"),
+             lambda pt, o: pt.discrete and _regular(pt, o) and _lmi_domain("discrete")(pt, o),
+             _lmi_in("balanced", False),
+             "regular discrete plant, discrete time, the other coordinates"),
     Strategy("lmi-tustin", "lmi", "tustin",
              lambda pt, o: o.domain != "continuous",
              # (balanced states: near-optimal controllers of the image have a pole near
@@ -421,8 +426,9 @@ STRATEGIES: tuple[Strategy, ...] = (
              "singular continuous plant, LMIs on its Tustin image"),
     Strategy("lmi-continuous", "lmi", "native", lambda pt, o: not pt.discrete,
              _lmi_in("gramian", False), "continuous plant"),
-    Strategy("lmi-continuous-balanced", "lmi", "native", lambda pt, o: not pt.discrete,
-             _lmi_in("balanced", False), "continuous plant, the other coordinates"),
+    Strategy("lmi-continuous-balanced", "lmi", "native",
+             lambda pt, o: not pt.discrete and _regular(pt, o),
+             _lmi_in("balanced", False), "regular continuous plant, the other coordinates"),
 )
 
 
