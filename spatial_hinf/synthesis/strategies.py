@@ -62,7 +62,7 @@ class Candidate:
     k: Controller
     claimed: float
     lower: float | None
-    optimum: float | None  # the solver's own optimum (a proof only where ``lower`` is set)
+    optimum: float | None  # the solver's own optimum: an estimate (a proof only via ``lower``)
     status: str
     levels: int
     reductions: tuple[str, ...]
@@ -283,7 +283,7 @@ def _lmi_in(coordinates: str, one_matrix: bool, bound: bool = True) -> Callable[
         out = lmi_continuous(work, solver=opts.solver, gamma_tol=tol, discrete=pt.discrete,
                              structure="auto" if one_matrix else "general")
         # a singular continuous plant's infimum is not attained: (R, S) grow without bound
-        # towards it, so its SDP optimum is no estimate (and no bound)
+        # towards it, so its SDP optimum is no bound (only an estimate)
         attained = pt.discrete or not any(rank_deficient(pt))
         return _lmi_answer(pt, chain, out, opts, bound and attained)
 
@@ -303,16 +303,15 @@ def _lmi_answer(pt: Partition, chain: Chain, out: Any, opts: SynthesisOptions,
     :attr:`SynthesisOptions.lmi_bound_rtol`, ``j = 0, 1, 2``), and the largest one the exact
     Riccati test of ``pt`` rejects (:func:`largest_rejected`) is the bound. ``bound=False``: none is
     claimed (the Tustin image of a singular continuous plant keeps its zero at ``z = -1``,
-    on the unit circle, where the discrete test's rejections bound nothing, and the SDP's
-    optimum is then reported as no estimate either)."""
+    on the unit circle, where the discrete test's rejections bound nothing). The optimum
+    itself is returned in every case, as the estimate :func:`_settled` compares with."""
     f = chain.level_factor
     k = chain.invert((out.ak, out.bk, out.ck, out.dk))
     low = None
     if bound:
         low = largest_rejected(pt, [out.gamma_opt * f * (1.0 - opts.lmi_bound_rtol * 10.0 ** j)
                                     for j in range(3)], opts)
-    opt = out.gamma_opt * f if bound else None
-    return k, out.gamma * f, low, opt, out.status, out.iterations, chain.names
+    return k, out.gamma * f, low, out.gamma_opt * f, out.status, out.iterations, chain.names
 
 
 #: Level, relative to the plant's size (:func:`_start_level`), below which a certified
@@ -460,11 +459,12 @@ def strategy_table(method: str | None = None) -> str:
 
 def _settled(cand: Candidate, norm: float, tol: float) -> bool:
     """Whether a certified answer ends the search without proving optimality: the certified
-    norm and its solver's optimum (reported only where that is an estimate of the
-    infimum) agree to ``gamma_tol`` both ways. Later rows pose the same problem in other
-    coordinates or domains, so they can improve on it only by that solver's inaccuracy,
-    while each costs as much again; the status stays "feasible" unless a bound is
-    justified."""
+    norm and its solver's optimum agree to ``gamma_tol`` both ways. Later rows pose the
+    same problem in other coordinates or domains, so they can improve on it only by the
+    inaccuracy of that optimum, while each costs as much again. The optimum is an estimate,
+    not a bound (where the optimal ``(R, S)`` are unbounded, as for a singular plant whose
+    infimum is not attained, it can lie above the infimum), so the status stays
+    "feasible" unless a bound is justified."""
     opt = cand.optimum
     return bool(opt is not None and norm <= opt * (1.0 + tol) and opt <= norm * (1.0 + tol))
 
