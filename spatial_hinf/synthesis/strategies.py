@@ -282,10 +282,8 @@ def _lmi_in(coordinates: str, one_matrix: bool, bound: bool = True) -> Callable[
             work = chain.apply(work, FrequencyScale())
         out = lmi_continuous(work, solver=opts.solver, gamma_tol=tol, discrete=pt.discrete,
                              structure="auto" if one_matrix else "general")
-        # a singular continuous plant's infimum is not attained: (R, S) grow without bound
-        # towards it, so its SDP optimum is no bound (only an estimate)
-        attained = pt.discrete or not any(rank_deficient(pt))
-        return _lmi_answer(pt, chain, out, opts, bound and attained)
+        # (a singular plant's SDP optimum is no bound: largest_rejected claims none)
+        return _lmi_answer(pt, chain, out, opts, bound)
 
     return solve
 
