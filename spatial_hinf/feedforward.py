@@ -548,9 +548,9 @@ _METHODS = ("lmi", "riccati", "fast")
 #: copies of each reference channel; method "fast" solves its Riccati equation in
 #: ``tau - r`` small steps (trap 9 of docs "How hinfsyn works"), but the controller and
 #: the exact certificate of its closed loop still have ``n + tau - r`` states: the
-#: wafer-stage global design took about 1.1, 3.0 and 12 s at tau = 100, 400 and 1000 (one
-#: thread, shared 2-core machine; the certificate's Hamiltonian eigenvalues 6.5 s of
-#: the last), against 11 and 37 s for the dense augmented solve at tau = 100 and 200.
+#: wafer-stage global design takes about 0.3, 0.9 and 7 s at tau = 100, 400 and 1000 (one
+#: thread; the certificate's Hamiltonian eigenvalues 6 s of the last), against 11 and
+#: 36 s for the dense augmented solve at tau = 100 and 200 (``benchmarks/feedforward.py``).
 MAX_TAU = 1000
 
 

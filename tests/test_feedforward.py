@@ -413,6 +413,21 @@ def test_global_design_all_8_actuators(global_design, global_design_8):
     assert od.gamma == pytest.approx(d8.gamma, rel=1e-4)
 
 
+@pytest.mark.parametrize("tau", [20, 100])
+def test_global_design_all_8_actuators_longer_preview_never_worse(ws, truth_shapes,
+                                                                   global_design_8, tau):
+    """More preview can only help: certified, converged and at most the tau = 5 optimum.
+    On this plant the structured level test rejects levels its controllers achieve
+    (rounding: ||P11|| = 1e7 against an optimum of 2.3e-5); such a contradiction must
+    send the design to the augmented solve, not close the bracket above the optimum
+    (measured before that rule, at tau = 20: 4.374e-05 reported as converged)."""
+    from spatial_hinf import design_global_feedforward
+
+    d = design_global_feedforward(ws.model(6), truth_shapes, ws.wafer, tau=tau)
+    assert d.certificate.ok and d.status == "converged"
+    assert d.gamma <= global_design_8.gamma * (1 + 1e-9)
+
+
 def test_global_design_all_8_actuators_riccati(ws, truth_shapes, global_design_8):
     """Through ``hinfsyn``: its certificate used the full 82-state loop, whose rounding
     noise (1.2e-4, ~1e-11 ||P11|| = 5e6) exceeds the optimum 2.28e-5, so the verified

@@ -169,3 +169,40 @@ def test_banded_resolvent_matches_the_dense_evaluation():
         assert abs(sig(w) / ref - 1.0) <= 1e-12
     ev = np.sort_complex(eigvals(a))
     assert np.allclose(ev, np.sort_complex(np.linalg.eigvals(a)), atol=1e-6)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_limit_is_the_pointwise_bound_and_below_the_optimum(seed):
+    """:meth:`limit` is ``max_w ||P11 - P12 P12^+ P11||``: recomputed here on a grid by
+    least squares on python-control's evaluation of the plant (a value the polished one
+    must reach), and below the dense augmented solve's optimum for every preview."""
+    S, m, nu = _random_small(seed, p=4)
+    F = S(np.exp(1j * np.linspace(0.0, np.pi, 2001)))[:4].transpose(2, 0, 1)  # (w, z, [d u])
+    ref = max(np.linalg.norm(f[:, :m] - f[:, m:] @ np.linalg.lstsq(f[:, m:], f[:, :m],
+                                                                      rcond=None)[0], 2)
+              for f in F)
+    for L in (1, 5, 30):
+        pf = PreviewFullInformation(S, m, nu, L)
+        lim = pf.limit()
+        assert ref * (1 - 1e-12) <= lim <= ref * (1 + 1e-3)
+        _, g_aug, _, _ = FullInformation(pf.augmented(), m, nu).solve()
+        assert lim <= g_aug * (1 + 1e-12)
+        _, gamma, lower, _ = pf.solve(gamma_tol=1e-6)
+        assert lim <= lower <= gamma and abs(gamma / g_aug - 1.0) <= 1e-5
+
+
+def test_limit_is_zero_when_every_output_direction_is_actuated():
+    S, m, nu = _random_small(4, nu=3, p=3)
+    assert PreviewFullInformation(S, m, nu, 5).limit() == 0.0
+
+
+def test_wafer_preview_meets_its_limit_in_one_level(preview20):
+    """On the wafer stage the 4 actuators cannot follow the reference everywhere at one
+    frequency: the optimum is the pointwise bound whatever the preview (measured:
+    2.9244198665 against the augmented solve's 2.9244198724, the certificate's 2e-9
+    slack). The first level, just above the bound, is achieved and closes the bracket."""
+    pf, _ = preview20
+    lim = pf.limit()
+    Q, gamma, lower, levels = pf.solve()
+    assert levels == 1 and pf.bracket_closed
+    assert lower == lim and 0.0 <= gamma / lim - 1.0 <= 1e-8

@@ -30,6 +30,11 @@ with terminal cost ``X_s``, solved by the backward recursion ``P_L = X_s``,
   (``K`` sparse plus rank ``m + n_u``, its first row from one forward trajectory), so it
   is a sum along block diagonals.
 
+No preview beats the pointwise bound ``sup_w min_V ||P11 + P12 V||`` (:meth:`limit`),
+and a long preview meets it when the performance is limited by output directions the
+controls cannot reach. The search starts from that bound: its first level lies just
+above it, and when that level is achieved the search has converged in one level.
+
 References
 ----------
 R. Hazell and D. J. N. Limebeer, "An efficient algorithm for discrete-time H-infinity
@@ -464,21 +469,41 @@ class PreviewFullInformation:
 
         The grid is uniform with ``8 L`` points (at least 512; the register's ripple has
         period ``2 pi / L``) and logarithmic below it (the slow weight poles near
-        ``z = 1``). The three largest points are zoomed in on, 8 sub-steps at a time,
-        to ``1e-10`` rad/sample, and evaluated exactly there: a smooth peak is then
-        found to rounding.
+        ``z = 1``); :func:`_polished_max` zooms in on the three largest points. A smooth
+        peak is then found to rounding.
         """
         parts = self._loop_parts(lv)
-        K = max(512, 8 * self.L)
-        w = np.r_[np.linspace(0.0, np.pi, K + 1), np.logspace(-7, np.log10(np.pi / K), 48)]
-        val = np.r_[self._response(parts, w[:K + 1]), self._response(parts, w[K + 1:])]
-        centres, half = w[np.argsort(val)[::-1][:3]], np.pi / K
-        sub = np.linspace(-1.0, 1.0, 17)
-        while half > 1e-10:
-            pts = np.clip(centres[:, None] + half * sub[None, :], 0.0, np.pi)
-            v = self._response(parts, pts.ravel()).reshape(pts.shape)
-            centres, half = pts[np.arange(len(centres)), v.argmax(axis=1)], half / 8.0
-        return float(self._response(parts, centres, exact=True).max())
+        return _polished_max(lambda w, exact=False: self._response(parts, w, exact),
+                             max(512, 8 * self.L))
+
+    def limit(self) -> float:
+        """The pointwise bound ``sup_w min_Q ||P11 + P12 Q||``: no controller does better.
+
+        At each frequency the closed loop is ``T = P11 z^-L + P12 V`` for some matrix
+        ``V = Q(e^{jw})``, and ``(P11 + P12 V)^H (P11 + P12 V) >= P11^H Pi P11`` with
+        ``Pi`` the projector onto the orthogonal complement of the range of ``P12``
+        (equality at ``V = -P12^+ P11``; ``|z^-L| = 1``). So every controller's norm is at
+        least ``||Pi P11||`` at every frequency, whatever its preview: the limit of an
+        infinitely long one. Any evaluated frequency gives a valid bound (a range of
+        ``Q`` factor that contains that of ``P12`` only lowers it); the grid's largest
+        values are polished as in :meth:`response_peak`. ``0`` when ``P12`` has as many
+        columns as rows (every output direction can be cancelled).
+        """
+        if self.nu >= self.nz:
+            return 0.0
+        A, m = self.A, self.m
+        BG, DD = np.hstack([self.G, self.B]), np.hstack([self.Dd, self.D])
+
+        def values(w: np.ndarray, exact: bool = False) -> np.ndarray:
+            z = np.exp(1j * np.asarray(w, dtype=float))
+            F = self.C @ np.linalg.solve(z[:, None, None] * np.eye(self.n) - A, BG) + DD
+            U = np.linalg.qr(F[:, :, m:])[0]
+            R = F[:, :, :m] - U @ (U.conj().transpose(0, 2, 1) @ F[:, :, :m])
+            if m == 1:
+                return np.sqrt(np.sum(np.abs(R[:, :, 0]) ** 2, axis=1))
+            return np.linalg.norm(R, 2, axis=(1, 2))
+
+        return _polished_max(values, 512)
 
     # ------------------------------------------------------------------ the search
     def solve(self, gamma_tol: float = 1e-9, max_steps: int = 80,
@@ -494,10 +519,11 @@ class PreviewFullInformation:
         default); should the two disagree (a peak the grid missed), the search is
         repeated with every level certified exactly.
 
-        :attr:`bracket_closed` tells whether a rejected level lies within
-        :data:`BRACKET_RTOL` below the result; if not, the levels between were accepted
-        by the recursion but not achieved by their controllers, a sign of rounding
-        (the caller then solves the augmented plant densely).
+        :attr:`bracket_closed` tells whether the lower bound lies within
+        :data:`BRACKET_RTOL` below the result and no rejected level lies above it; if
+        not, the levels between were accepted by the recursion but not achieved by
+        their controllers, or a level was rejected that a controller achieves: a sign
+        of rounding (the caller then solves the augmented plant densely).
 
         Returns
         -------
@@ -506,31 +532,40 @@ class PreviewFullInformation:
         achieved : float
             Its certified norm.
         lower : float
-            The largest level the Riccati test rejected.
+            The lower bound: the largest of :meth:`limit` and the levels the Riccati
+            test rejected below ``achieved``.
         steps : int
             Levels evaluated.
         """
         exact = certify or self._exact_norm
-        res = self._search(gamma_tol, max_steps, lambda lv, Q: self.response_peak(lv))
+        floor = self.limit()
+        res = self._search(gamma_tol, max_steps, lambda lv, Q: self.response_peak(lv), floor)
         nrm = exact(res.controller)
-        steps = res.levels
+        steps, rejected = res.levels, res.rejected
         # the peak is attained, so below the exact norm; the exact one (an upper bound
         # within 2 rtol of the peak it finds) must agree with it to the search's tolerance
         if not abs(nrm - res.norm) <= 10.0 * gamma_tol * res.norm:
             self.why.append(f"grid peak {res.norm:.10g} but exact norm {nrm:.10g}")
-            res = self._search(gamma_tol, max_steps, lambda lv, Q: exact(Q))
-            nrm, steps = res.norm, steps + res.levels
-        lo = res.lower if res.lower is not None else 0.0
+            res = self._search(gamma_tol, max_steps, lambda lv, Q: exact(Q), floor)
+            nrm, steps, rejected = res.norm, steps + res.levels, rejected + res.rejected
+        # the bound holds whatever the search found (a grid peak may round below it)
+        lo = max(res.lower if res.lower is not None else 0.0, floor)
         # rejections close the bracket from below in a sound search; levels accepted but
         # not achieved all the way down mean the recursion lost the solution to rounding
-        # (near-exact tracking: X ~ eps times the open-loop cost), not that they are low
-        self.bracket_closed = bool(lo >= nrm * (1.0 - BRACKET_RTOL))
+        # (near-exact tracking: X ~ eps times the open-loop cost), not that they are low.
+        # Feasibility is monotone in the level, so a rejection above a certified norm
+        # (beyond the resolution the bracket is judged at) proves the test wrong on this
+        # plant: then no rejection is a bound.
+        self.bracket_closed = bool(lo >= nrm * (1.0 - BRACKET_RTOL) and not any(
+            g > nrm * (1.0 + BRACKET_RTOL) for g in rejected))
         return res.controller, float(nrm), float(lo), steps
 
     def _search(self, gamma_tol: float, max_steps: int,
-                judge: Callable[[PreviewLevel, control.StateSpace], float]) -> Any:
-        """:func:`~spatial_hinf.synthesis.search.verified_search` on :meth:`level`;
-        ``judge(level, Q)`` gives the value a level's controller is held to."""
+                judge: Callable[[PreviewLevel, control.StateSpace], float],
+                floor: float) -> Any:
+        """:func:`~spatial_hinf.synthesis.search.verified_search` on :meth:`level`
+        from the lower bound ``floor`` (:meth:`limit`); ``judge(level, Q)`` gives the
+        value a level's controller is held to."""
 
         def evaluate(g: float) -> LevelOutcome:
             lv = self.level(g, psd=False)
@@ -550,7 +585,10 @@ class PreviewFullInformation:
 
         # u = 0 achieves ||P11||, the small plant's (|z^-L| = 1 on the unit circle)
         g0 = 2.0 * p11_peak(self.S, self.m, self.nz, 64) + 1e-300
-        res = verified_search(evaluate, g0, tol=gamma_tol, max_levels=max_steps)
+        # the first level just above the bound: the optimum when the preview is long
+        # enough to meet the bound, and then achieved by its central controller
+        res = verified_search(evaluate, g0, tol=gamma_tol, max_levels=max_steps,
+                              floor=floor, first=floor * (1.0 + gamma_tol) if floor else None)
         if res is None:
             raise SolverError("preview: no gamma level passed the structured full-information "
                               f"Riccati test (last: {self.why[-1] if self.why else '?'})")
@@ -564,3 +602,22 @@ class PreviewFullInformation:
         cl = make_ss(a, b, P.C[:nz] + P.D[:nz, m:] @ c, P.D[:nz, :m] + P.D[:nz, m:] @ d,
                      self.Ts)
         return hinf_norm(cl) if spectral_bound(a[:self.n, :self.n], True) < 1.0 else np.inf
+
+
+def _polished_max(values: Callable[..., np.ndarray], K: int) -> float:
+    """Largest of ``values(w)`` over ``[0, pi]``, found on a grid and polished.
+
+    The grid is uniform with ``K + 1`` points and logarithmic (48 points) from ``1e-7`` up
+    to its first step (slow poles near ``z = 1``). The three largest points are zoomed in
+    on, 8 sub-steps at a time, to ``1e-10`` rad/sample, and ``values(w, exact=True)`` is
+    evaluated there. The result is a value attained at a frequency.
+    """
+    w = np.r_[np.linspace(0.0, np.pi, K + 1), np.logspace(-7, np.log10(np.pi / K), 48)]
+    val = np.r_[values(w[:K + 1]), values(w[K + 1:])]
+    centres, half = w[np.argsort(val)[::-1][:3]], np.pi / K
+    sub = np.linspace(-1.0, 1.0, 17)
+    while half > 1e-10:
+        pts = np.clip(centres[:, None] + half * sub[None, :], 0.0, np.pi)
+        v = values(pts.ravel()).reshape(pts.shape)
+        centres, half = pts[np.arange(len(centres)), v.argmax(axis=1)], half / 8.0
+    return float(np.max(values(centres, exact=True)))

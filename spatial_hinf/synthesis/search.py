@@ -48,17 +48,20 @@ class LevelOutcome:
 
 @dataclass(frozen=True)
 class SearchResult:
-    """Best certified controller, its norm, the justified lower bound and the levels."""
+    """Best certified controller, its norm, the justified lower bound, the levels, and
+    every level the algebraic test rejected (the floor included)."""
 
     controller: Any
     norm: float
     lower: float | None
     levels: int
     reasons: tuple[str, ...]
+    rejected: tuple[float, ...] = ()
 
 
 def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol: float,
-                    max_levels: int, floor: float = 0.0) -> SearchResult | None:
+                    max_levels: int, floor: float = 0.0,
+                    first: float | None = None) -> SearchResult | None:
     """Smallest certified level by geometric bisection (bounded), or ``None``.
 
     Parameters
@@ -76,6 +79,10 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
     floor : float
         A level known to be infeasible (e.g. the ``D11`` bound): the search starts with
         ``lo = floor`` when it is positive.
+    first : float, optional
+        A level tried before the bracket, typically ``floor (1 + tol)``: when it is
+        achieved the bracket is skipped (and with ``first <= floor (1 + tol)`` the search
+        has converged); when it is not, it is the bisection's lower end.
     """
     best: list[Any] = [np.inf, None]
     lo = floor if floor > 0 else 0.0  # bisection's lower end
@@ -99,7 +106,10 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
         return bool(out.norm <= g)
 
     g = float(g0)
-    for _ in range(MAX_BRACKET):
+    if first is not None and not run(float(first)):
+        lo = max(lo, float(first))
+        first = None
+    for _ in range(MAX_BRACKET if first is None else 0):
         if count >= max_levels or run(g):
             break
         lo = max(lo, g)
@@ -121,4 +131,5 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
             lo = mid
     below = [g for g in rejected if g <= best[0]]
     lower = max(below) if below else None
-    return SearchResult(best[1], float(best[0]), lower, count, tuple(reasons))
+    return SearchResult(best[1], float(best[0]), lower, count, tuple(reasons),
+                        tuple(rejected))
