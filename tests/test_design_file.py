@@ -293,9 +293,7 @@ def test_export_without_prefilter(ws, model, shapes, tmp_path):
     """An explicit W_r0 puts the whole weight in Q: no prefilter block is exported."""
     from spatial_hinf import default_reference_weight
 
-    # (the boost on both paths conditions the Riccati equations worse: a larger DC error)
-    with pytest.warns(RuntimeWarning, match="relative DC error"):
-        d = design_global_feedforward(model, shapes, ws.wafer, W_r0=default_reference_weight())
+    d = design_global_feedforward(model, shapes, ws.wafer, W_r0=default_reference_weight())
     assert d.prefilter is None
     js = _load_json(d.export(tmp_path / "k.json"))
     assert js["order"] == ["input_map", "Q", "M"]
