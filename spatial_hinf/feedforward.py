@@ -686,7 +686,7 @@ def design_global_feedforward(model: ModalModel, shapes: Any, domain: Any, *, ta
         structurally (cost linear in ``tau`` per level; ``settings["solver"] ==
         "preview"``, the plant has the register before the weight,
         ``plant.info["preview_register"] = tau - r``); the exact certificate of the
-        final controller remains cubic in ``tau`` (measured about 1.1, 3.0 and 12 s
+        final controller remains cubic in ``tau`` (measured about 0.3, 0.9 and 7 s
         in all at ``tau`` = 100, 400, 1000).
     Ts : float
         Sample time (paper: 1e-4 s).
