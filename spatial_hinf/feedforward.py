@@ -49,7 +49,7 @@ from .plant import (
 from .synthesis import Certificate, hinfsyn
 from .synthesis.certificate import certify
 from .synthesis.full_information import FullInformation
-from .synthesis.preview import PreviewFullInformation
+from .synthesis.preview import BRACKET_RTOL, PreviewFullInformation
 
 __all__ = [
     "FeedforwardDesign",
@@ -143,7 +143,9 @@ class FeedforwardDesign:
         Feed the reference ``tau + 1/2`` samples ahead (sampling zeros cancelled,
         docs "How hinfsyn works", trap 5).
     method, status : str
-        Solver used and its status (``"fast"``: ``"converged"``, or
+        Solver used and its status (``"fast"``: ``"converged"`` when a justified lower
+        bound, ``settings["gamma_lower"]``, lies within ``1e-6`` below gamma;
+        ``"feasible"`` when the certified gamma is not proven optimal; or
         ``"converged_regularised"`` when ``tau`` is below the relative degree of
         the control path, see :func:`design_global_feedforward`).
     wall_time : float
@@ -493,12 +495,17 @@ def _solve_fast(plant: GeneralizedPlant, pf: PreviewFullInformation | None, sett
             pf.bracket_closed, pf.why = False, [*pf.why, str(exc)]
         if pf.bracket_closed:
             return Q, claimed, levels, "converged", {
-                **settings, "gamma_rejected": float(lower), "solver": "preview"}, known
+                **settings, "gamma_lower": float(lower), "solver": "preview"}, known
         settings = {**settings, "solver": "augmented (preview bracket open)"}
     fi = FullInformation(plant.sys, plant.nmeas, plant.ncon)
     Q, claimed, lower, more = fi.solve()
-    status = "converged" if fi.delay == 0 else "converged_regularised"
-    settings = {**settings, "gamma_rejected": float(lower)}
+    if fi.delay:
+        status = "converged_regularised"
+    else:
+        # the pointwise bound (the preview's holds for this plant too: the same loops)
+        lower = max(lower, pf.limit() if pf is not None else fi.limit())
+        status = "converged" if lower >= claimed * (1.0 - BRACKET_RTOL) else "feasible"
+    settings = {**settings, "gamma_lower": float(lower)}
     if fi.delay:
         settings["regularisation"] = float(fi.eps)
     return Q, claimed, levels + more, status, settings, None

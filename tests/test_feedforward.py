@@ -402,7 +402,12 @@ def test_global_design_all_8_actuators(global_design, global_design_8):
 
     d8, d4 = global_design_8, global_design
     assert d8.plant.ncon == 8 and d4.plant.ncon == 4
-    assert d8.certificate.ok and d8.certificate.stable and d8.status == "converged"
+    assert d8.certificate.ok and d8.certificate.stable
+    # honest status: the dense search rejects no level below the result here, and the
+    # pointwise bound (2.2825339e-05) lies 6.4e-5 below it: certified, not proven optimal
+    lower = d8.settings["gamma_lower"]
+    assert lower <= d8.gamma
+    assert d8.status == ("converged" if lower >= d8.gamma * (1 - 1e-6) else "feasible")
     assert np.max(np.abs(np.linalg.eigvals(d8.K.A))) < 1
     assert d8.gamma <= d4.gamma * (1 + 1e-6)
     assert d8.gamma < 1e-4

@@ -185,8 +185,11 @@ def test_limit_is_the_pointwise_bound_and_below_the_optimum(seed):
         pf = PreviewFullInformation(S, m, nu, L)
         lim = pf.limit()
         assert ref * (1 - 1e-12) <= lim <= ref * (1 + 1e-3)
-        _, g_aug, _, _ = FullInformation(pf.augmented(), m, nu).solve()
+        fi = FullInformation(pf.augmented(), m, nu)
+        _, g_aug, _, _ = fi.solve()
         assert lim <= g_aug * (1 + 1e-12)
+        # the delay is a unit-modulus factor on w: the augmented plant has the same bound
+        assert abs(fi.limit() / lim - 1.0) <= 1e-9
         _, gamma, lower, _ = pf.solve(gamma_tol=1e-6)
         assert lim <= lower <= gamma and abs(gamma / g_aug - 1.0) <= 1e-5
 

@@ -8,6 +8,8 @@ per level (docs "How hinfsyn works", trap 8), inside the verified gamma search.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import control
 import numpy as np
 import scipy.linalg as sla
@@ -158,6 +160,12 @@ class FullInformation:
         self.why: list[str] = []
         self.eps = 0.0  # regularisation ||[z; eps u]|| of a singular (delay > 0) path
 
+    def limit(self) -> float:
+        """The largest of the ``D11`` bound and :func:`pointwise_bound` of the plant (one
+        batched solve of its ``n`` states per frequency: meant for small plants)."""
+        return max(self.g_min, pointwise_bound(self.A, self.B1, self.B2, self.C1, self.D11,
+                                               self.D12))
+
     def _controller(self, Kx: np.ndarray, Kw: np.ndarray, a: np.ndarray) -> control.StateSpace:
         sc = self.sc
         b = (self.B1 + self.B2 @ Kw) * sc[:, None]
@@ -226,9 +234,10 @@ class FullInformation:
         """The best verified controller: exact inversion, or the verified gamma search.
 
         Returns ``(Q, achieved, lower, steps)``: ``achieved`` is the recomputed norm
-        of the returned controller on the true plant, ``lower`` the largest level
-        the Riccati test rejected (for a singular path: for the regularised
-        problem that gave ``Q``; :attr:`eps` is left at its ``eps``).
+        of the returned controller on the true plant, ``lower`` the largest of the
+        ``D11`` bound and the levels the Riccati test rejected (for a singular path:
+        for the regularised problem that gave ``Q``; :attr:`eps` is left at its
+        ``eps``).
 
         A regular path (``self.delay == 0``, ``D12`` of full column rank) is solved
         directly. A singular one (preview shorter than the relative degree,
@@ -292,6 +301,56 @@ class FullInformation:
         if res is None:
             raise SolverError("fast: no gamma level passed the full-information Riccati test "
                               f"(last: {self.why[-1] if self.why else '?'}); try method='lmi'")
-        lo = max(self.g_min, g0 * 1e-9) if res.lower is None else res.lower
+        # with no level rejected below the result, only the D11 bound is justified
+        lo = max(self.g_min, res.lower or 0.0)
         return res.controller, res.norm, lo, res.levels
 
+
+def pointwise_bound(a: np.ndarray, bw: np.ndarray, bu: np.ndarray, c: np.ndarray,
+                    dw: np.ndarray, du: np.ndarray) -> float:
+    """``sup_w min_V ||P11 + P12 V||`` of the discrete plant ``z = P11 w + P12 u``
+    (``P1j = c (zI - a)^-1 bj + dj``): a lower bound on the norm of every loop
+    ``P11 + P12 Q``, whatever ``Q`` sees of ``w`` (preview included).
+
+    At each frequency ``(P11 + P12 V)^H (P11 + P12 V) >= P11^H Pi P11`` with ``Pi`` the
+    projector onto the orthogonal complement of the range of ``P12`` (equality at
+    ``V = -P12^+ P11``), so every evaluated frequency gives a valid bound; the largest
+    values of a grid are polished (:func:`polished_max`). ``0`` when ``P12`` has at least
+    as many columns as rows. An orthonormal basis of a range that contains that of
+    ``P12`` (``P12`` nearly rank deficient) only lowers the value.
+    """
+    m, nz = bw.shape[1], c.shape[0]
+    if bu.shape[1] >= nz:
+        return 0.0
+    bb, dd = np.hstack([bw, bu]), np.hstack([dw, du])
+    eye = np.eye(a.shape[0])
+
+    def values(w: np.ndarray, exact: bool = False) -> np.ndarray:
+        z = np.exp(1j * np.asarray(w, dtype=float))
+        F = c @ np.linalg.solve(z[:, None, None] * eye - a, bb) + dd
+        U = np.linalg.qr(F[:, :, m:])[0]
+        R = F[:, :, :m] - U @ (U.conj().transpose(0, 2, 1) @ F[:, :, :m])
+        if m == 1:
+            return np.sqrt(np.sum(np.abs(R[:, :, 0]) ** 2, axis=1))
+        return np.linalg.norm(R, 2, axis=(1, 2))
+
+    return polished_max(values, 512)
+
+
+def polished_max(values: Callable[..., np.ndarray], K: int) -> float:
+    """Largest of ``values(w)`` over ``[0, pi]``, found on a grid and polished.
+
+    The grid is uniform with ``K + 1`` points and logarithmic (48 points) from ``1e-7`` up
+    to its first step (slow poles near ``z = 1``). The three largest points are zoomed in
+    on, 8 sub-steps at a time, to ``1e-10`` rad/sample, and ``values(w, exact=True)`` is
+    evaluated there. The result is a value attained at a frequency.
+    """
+    w = np.r_[np.linspace(0.0, np.pi, K + 1), np.logspace(-7, np.log10(np.pi / K), 48)]
+    val = np.r_[values(w[:K + 1]), values(w[K + 1:])]
+    centres, half = w[np.argsort(val)[::-1][:3]], np.pi / K
+    sub = np.linspace(-1.0, 1.0, 17)
+    while half > 1e-10:
+        pts = np.clip(centres[:, None] + half * sub[None, :], 0.0, np.pi)
+        v = values(pts.ravel()).reshape(pts.shape)
+        centres, half = pts[np.arange(len(centres)), v.argmax(axis=1)], half / 8.0
+    return float(np.max(values(centres, exact=True)))

@@ -54,7 +54,7 @@ import scipy.linalg as sla
 
 from ..errors import SolverError
 from ..lti import balance_scaling, make_ss, p11_peak, spectral_bound, ss_data
-from .full_information import open_loop_cost_scale, x_psd
+from .full_information import open_loop_cost_scale, pointwise_bound, polished_max, x_psd
 from .norms import hinf_norm
 from .riccati import dare
 from .search import LevelOutcome, verified_search
@@ -138,6 +138,7 @@ class PreviewFullInformation:
         self.cost_scale = open_loop_cost_scale(self.A, self.C.T @ self.C)
         self.why: list[str] = []
         self.bracket_closed = False
+        self._limit: float | None = None
 
     # ------------------------------------------------------------------ the recursion
     def level(self, g: float, psd: bool = True) -> PreviewLevel | None:
@@ -469,11 +470,11 @@ class PreviewFullInformation:
 
         The grid is uniform with ``8 L`` points (at least 512; the register's ripple has
         period ``2 pi / L``) and logarithmic below it (the slow weight poles near
-        ``z = 1``); :func:`_polished_max` zooms in on the three largest points. A smooth
-        peak is then found to rounding.
+        ``z = 1``); :func:`~spatial_hinf.synthesis.full_information.polished_max`
+        zooms in on the three largest points. A smooth peak is then found to rounding.
         """
         parts = self._loop_parts(lv)
-        return _polished_max(lambda w, exact=False: self._response(parts, w, exact),
+        return polished_max(lambda w, exact=False: self._response(parts, w, exact),
                              max(512, 8 * self.L))
 
     def limit(self) -> float:
@@ -487,23 +488,13 @@ class PreviewFullInformation:
         infinitely long one. Any evaluated frequency gives a valid bound (a range of
         ``Q`` factor that contains that of ``P12`` only lowers it); the grid's largest
         values are polished as in :meth:`response_peak`. ``0`` when ``P12`` has as many
-        columns as rows (every output direction can be cancelled).
+        columns as rows (every output direction can be cancelled);
+        :func:`~spatial_hinf.synthesis.full_information.pointwise_bound`.
         """
-        if self.nu >= self.nz:
-            return 0.0
-        A, m = self.A, self.m
-        BG, DD = np.hstack([self.G, self.B]), np.hstack([self.Dd, self.D])
-
-        def values(w: np.ndarray, exact: bool = False) -> np.ndarray:
-            z = np.exp(1j * np.asarray(w, dtype=float))
-            F = self.C @ np.linalg.solve(z[:, None, None] * np.eye(self.n) - A, BG) + DD
-            U = np.linalg.qr(F[:, :, m:])[0]
-            R = F[:, :, :m] - U @ (U.conj().transpose(0, 2, 1) @ F[:, :, :m])
-            if m == 1:
-                return np.sqrt(np.sum(np.abs(R[:, :, 0]) ** 2, axis=1))
-            return np.linalg.norm(R, 2, axis=(1, 2))
-
-        return _polished_max(values, 512)
+        if self._limit is not None:
+            return self._limit
+        self._limit = pointwise_bound(self.A, self.G, self.B, self.C, self.Dd, self.D)
+        return self._limit
 
     # ------------------------------------------------------------------ the search
     def solve(self, gamma_tol: float = 1e-9, max_steps: int = 80,
@@ -603,21 +594,3 @@ class PreviewFullInformation:
                      self.Ts)
         return hinf_norm(cl) if spectral_bound(a[:self.n, :self.n], True) < 1.0 else np.inf
 
-
-def _polished_max(values: Callable[..., np.ndarray], K: int) -> float:
-    """Largest of ``values(w)`` over ``[0, pi]``, found on a grid and polished.
-
-    The grid is uniform with ``K + 1`` points and logarithmic (48 points) from ``1e-7`` up
-    to its first step (slow poles near ``z = 1``). The three largest points are zoomed in
-    on, 8 sub-steps at a time, to ``1e-10`` rad/sample, and ``values(w, exact=True)`` is
-    evaluated there. The result is a value attained at a frequency.
-    """
-    w = np.r_[np.linspace(0.0, np.pi, K + 1), np.logspace(-7, np.log10(np.pi / K), 48)]
-    val = np.r_[values(w[:K + 1]), values(w[K + 1:])]
-    centres, half = w[np.argsort(val)[::-1][:3]], np.pi / K
-    sub = np.linspace(-1.0, 1.0, 17)
-    while half > 1e-10:
-        pts = np.clip(centres[:, None] + half * sub[None, :], 0.0, np.pi)
-        v = values(pts.ravel()).reshape(pts.shape)
-        centres, half = pts[np.arange(len(centres)), v.argmax(axis=1)], half / 8.0
-    return float(np.max(values(centres, exact=True)))
