@@ -478,18 +478,10 @@ class PreviewFullInformation:
                              max(512, 8 * self.L))
 
     def limit(self) -> float:
-        """The pointwise bound ``sup_w min_Q ||P11 + P12 Q||``: no controller does better.
-
-        At each frequency the closed loop is ``T = P11 z^-L + P12 V`` for some matrix
-        ``V = Q(e^{jw})``, and ``(P11 + P12 V)^H (P11 + P12 V) >= P11^H Pi P11`` with
-        ``Pi`` the projector onto the orthogonal complement of the range of ``P12``
-        (equality at ``V = -P12^+ P11``; ``|z^-L| = 1``). So every controller's norm is at
-        least ``||Pi P11||`` at every frequency, whatever its preview: the limit of an
-        infinitely long one. Any evaluated frequency gives a valid bound (a range of
-        ``Q`` factor that contains that of ``P12`` only lowers it); the grid's largest
-        values are polished as in :meth:`response_peak`. ``0`` when ``P12`` has as many
-        columns as rows (every output direction can be cancelled);
-        :func:`~spatial_hinf.synthesis.full_information.pointwise_bound`.
+        """The pointwise bound ``sup_w min_V ||P11 + P12 V||`` of the small plant
+        (:func:`~spatial_hinf.synthesis.full_information.pointwise_bound`, computed once):
+        no controller does better, whatever its preview, since ``|z^-L| = 1`` on the unit
+        circle. It is the limit of an infinitely long preview.
         """
         if self._limit is not None:
             return self._limit

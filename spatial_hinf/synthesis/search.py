@@ -106,10 +106,10 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
         return bool(out.norm <= g)
 
     g = float(g0)
-    if first is not None and not run(float(first)):
+    first_achieved = first is not None and run(float(first))
+    if first is not None and not first_achieved:
         lo = max(lo, float(first))
-        first = None
-    for _ in range(MAX_BRACKET if first is None else 0):
+    for _ in range(0 if first_achieved else MAX_BRACKET):
         if count >= max_levels or run(g):
             break
         lo = max(lo, g)
