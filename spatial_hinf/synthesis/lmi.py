@@ -20,8 +20,9 @@ General (output-feedback) plants, :func:`lmi_continuous`:
    (Scherer, Gahinet & Chilali 1997) with the controller by explicit formulas, at the
    smallest ``delta`` (from ``gamma_tol / 2``, growing geometrically) whose controller
    verifies, then towards ``g`` by a homotopy in coordinates that follow the growth of
-   ``(X, Y)``. The best controller whose closed loop verifiably achieves its level is
-   returned.
+   ``(X, Y)``; if that misses ``gamma_tol``, also the controller LMI on the closed-loop
+   Lyapunov matrix built from centred ``(R, S)``. The best controller whose closed loop
+   verifiably achieves its level is returned.
 
 Disturbance-feedforward plants (``D21`` invertible, ``A - B1 D21^{-1} C2`` stable; the
 preview feedforward plant of paper eq. (9) with ``y = w``): the output-feedback optimum
@@ -154,16 +155,12 @@ def _sym(e: Any) -> Any:
 CLARABEL_SETTINGS: dict[str, float] = {"static_regularization_constant": 1e-11}
 
 
-def _solve(prob: cp.Problem, solver: str, stage: str, accurate: bool = True) -> tuple[str, int]:
+def _solve(prob: cp.Problem, solver: str, stage: str) -> tuple[str, int]:
     """Solve with the settings of :data:`CLARABEL_SETTINGS`, then the defaults.
 
-    ``accurate``: the next settings are tried until one answer is ``optimal`` (the
-    elimination LMI, whose optimum is the level itself). Otherwise (the maximal-margin
-    LMIs at a fixed level, whose answer only needs to be strictly feasible: the controller
-    built from it is verified by its closed-loop norm) only until the solver gives an
-    answer at all, usable or a verdict of infeasibility. If a later attempt raises or
-    gives an unusable status after a usable (``optimal_inaccurate``) one, the usable
-    one's variable values are restored (rather than solved for again).
+    The next settings are tried until one answer is ``optimal``. If a later attempt
+    raises or gives an unusable status after a usable (``optimal_inaccurate``) one, the
+    usable one's variable values are restored (rather than solved for again).
     """
     attempts = [CLARABEL_SETTINGS, {}] if solver == "CLARABEL" else [{}]
     usable = None  # (status, iterations, values) of the first usable, not optimal, answer
@@ -177,7 +174,7 @@ def _solve(prob: cp.Problem, solver: str, stage: str, accurate: bool = True) -> 
         status, ok = STATUS_MAP.get(prob.status, (str(prob.status), False))
         stats = getattr(prob, "solver_stats", None)
         it = int(stats.num_iters) if stats is not None and stats.num_iters is not None else 0
-        if status == "optimal" or (not accurate and (ok or status.startswith("infeasible"))):
+        if status == "optimal":
             break
         if ok and usable is None:
             usable = (status, it, [(v, v.value) for v in prob.variables()])
@@ -293,13 +290,98 @@ def _elimination(
             cons.append(s << bound * np.eye(n))
         obj = cp.Maximize(t)
     prob = cp.Problem(obj, cons)
-    status, it = _solve(prob, solver, "elimination LMI" if t is None else "centring LMI",
-                        accurate=t is None)
+    status, it = _solve(prob, solver, "elimination LMI" if t is None else "centring LMI")
     gval = float(g.value) if t is None else float(gamma_fixed)
     if t is not None and not float(t.value) > 0:
         raise InfeasibleError(f"centring LMI: no strictly feasible (R, S) within the bound "
                               f"{bound:.3g} at gamma = {gval:.8g} (margin {float(t.value):.3g})")
     return np.array(r.value), (None if fi_only else np.array(s.value)), gval, status, it
+
+
+def _closed_loop_data(pt: Partition, r: np.ndarray, s: np.ndarray):
+    """The closed loop affine in ``Theta = [[AK, BK], [CK, DK]]`` (``D22 = 0``), in the
+    coordinates where the Lyapunov matrix built from ``(R, S)`` is the identity.
+
+    ``X = [[S, N], [N^T, I]]`` with ``N N^T = S - R^{-1}`` (Gahinet & Apkarian 1994); the
+    congruence ``X = L L^T`` makes it ``I``, which conditions the controller LMI far
+    better (``X`` itself may span 1e6). Returns ``(A0, B, C, B0w, D0w, C0z, D0u)`` with
+    ``Acl = A0 + B Theta C``, ``Bcl = B0w + B Theta D0w``, ``Ccl = C0z + D0u Theta C``,
+    ``Dcl = D11 + D0u Theta D0w``.
+    """
+    n, k = pt.n, pt.n
+    m1, m2, p1, p2 = pt.dims
+    rinv = np.linalg.inv(0.5 * (r + r.T))
+    ev, v = np.linalg.eigh(0.5 * (s + s.T) - 0.5 * (rinv + rinv.T))
+    nmat = v * np.sqrt(np.clip(ev, 0.0, None))
+    x = np.block([[s, nmat], [nmat.T, np.eye(k)]])
+    evx, vx = np.linalg.eigh(0.5 * (x + x.T))
+    if evx[0] <= 1e-12 * evx[-1]:
+        raise SolverError("controller LMI: closed-loop Lyapunov matrix from (R, S) is not "
+                          "positive definite (R inaccurate); try another solver")
+    lt = (vx * np.sqrt(evx)).T  # L^T, X = L L^T
+    lti = vx / np.sqrt(evx)  # L^{-T}
+    a0 = lt @ sla.block_diag(pt.A, np.zeros((k, k))) @ lti
+    bb = lt @ np.block([[np.zeros((n, k)), pt.B2], [np.eye(k), np.zeros((k, m2))]])
+    cc = np.block([[np.zeros((k, n)), np.eye(k)], [pt.C2, np.zeros((p2, k))]]) @ lti
+    b0w = lt @ np.vstack([pt.B1, np.zeros((k, m1))])
+    d0w = np.vstack([np.zeros((k, m1)), pt.D21])
+    c0z = np.hstack([pt.C1, np.zeros((p1, k))]) @ lti
+    d0u = np.hstack([np.zeros((p1, k)), pt.D12])
+    return a0, bb, cc, b0w, d0w, c0z, d0u
+
+
+def _closed_loop_brl(pt: Partition, data: tuple, th: Any, g: Any, discrete: bool) -> Any:
+    """The bounded real lemma of the closed loop at Lyapunov matrix ``I`` as one symmetric
+    block matrix, ``>> 0`` when ``Theta`` achieves ``g`` (discrete:
+    ``[[I, Acl, Bcl, 0], [Acl^T, I, 0, Ccl^T], [Bcl^T, 0, g I, Dcl^T], [0, Ccl, Dcl, g I]]``;
+    continuous: minus ``[[Acl + Acl^T, Bcl, Ccl^T], [Bcl^T, -g I, Dcl^T], [Ccl, Dcl, -g I]]``).
+    ``th`` and ``g`` are cvxpy expressions or numbers."""
+    a0, bb, cc, b0w, d0w, c0z, d0u = data
+    m1, p1 = pt.B1.shape[1], pt.C1.shape[0]
+    nn = a0.shape[0]
+    acl = a0 + bb @ th @ cc
+    bcl = b0w + bb @ th @ d0w
+    ccl = c0z + d0u @ th @ cc
+    dcl = pt.D11 + d0u @ th @ d0w
+    if discrete:
+        z = np.zeros
+        m = cp.bmat([[np.eye(nn), acl, bcl, z((nn, p1))],
+                     [acl.T, np.eye(nn), z((nn, m1)), ccl.T],
+                     [bcl.T, z((m1, nn)), g * np.eye(m1), dcl.T],
+                     [z((p1, nn)), ccl, dcl, g * np.eye(p1)]])
+    else:
+        m = -cp.bmat([[acl + acl.T, bcl, ccl.T],
+                      [bcl.T, -g * np.eye(m1), dcl.T],
+                      [ccl, dcl, -g * np.eye(p1)]])
+    return _sym(m)
+
+
+def _controller_lmi(
+    pt: Partition,
+    r: np.ndarray,
+    s: np.ndarray,
+    solver: str,
+    discrete: bool = False,
+    theta_weight: float = 1e-10,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, str, int]:
+    """The controller LMI on the closed-loop Lyapunov matrix built from ``(R, S)``
+    (:func:`_closed_loop_data`), minimising gamma. A tiny penalty ``theta_weight
+    ||Theta||_F`` selects a moderate realisation and keeps the conic problem bounded (the
+    controller variables are otherwise free along directions a near-degenerate ``X`` does
+    not constrain). Returns ``(ak, bk, ck, dk, gamma, residual, status, iterations)``, the
+    residual being the smallest eigenvalue of the lemma's matrix at the returned point."""
+    k = pt.n
+    m2, p2 = pt.B2.shape[1], pt.C2.shape[0]
+    data = _closed_loop_data(pt, r, s)
+    th = cp.Variable((k + m2, k + p2))
+    g = cp.Variable(nonneg=True)
+    prob = cp.Problem(cp.Minimize(g + theta_weight * cp.norm(th, "fro")),
+                      [_closed_loop_brl(pt, data, th, g, discrete) >> 0])
+    status, it = _solve(prob, solver, "controller LMI")
+    thv, gv = np.array(th.value), float(g.value)
+    mval = np.asarray(_closed_loop_brl(pt, data, thv, gv, discrete).value)
+    resid = float(np.min(np.linalg.eigvalsh(mval)))
+    return thv[:k, :k], thv[:k, k:], thv[k:, :k], thv[k:, k:], gv, resid, status, it
 
 
 def _cov_explicit(pt: Partition, xv: np.ndarray, yv: np.ndarray, ah: np.ndarray,
@@ -410,7 +492,7 @@ def _cov_controller(
         t <= 1.0,
     ]
     prob = cp.Problem(cp.Maximize(t), cons)
-    status, it = _solve(prob, solver, "controller LMI (change of variables)", accurate=False)
+    status, it = _solve(prob, solver, "controller LMI (change of variables)")
     tv = float(t.value)
     if not tv > 0:
         raise InfeasibleError(f"controller LMI: no strictly feasible point within the bound "
@@ -667,13 +749,55 @@ def _homotopy(pt: Partition, solver: str, gopt: float, gamma_tol: float, discret
     return best, last, it2
 
 
-def _reconstruct(pt: Partition, r: np.ndarray, s: np.ndarray, gopt: float, solver: str,
-                 gamma_tol: float, discrete: bool,
-                 good: float) -> tuple[tuple | None, Exception | None, int]:
+def _lyapunov_fallback(pt: Partition, r: np.ndarray, s: np.ndarray, gopt: float, solver: str,
+                       gamma_tol: float, eps: float, discrete: bool, good: float,
+                       rs_bound: float, best: tuple | None):
+    """The controller LMI on the closed-loop Lyapunov matrix built from ``(R, S)``: the
+    optimal pair, then centred ones at increasing (bounded) back-offs. Returns ``(best,
+    last error, iterations, centring status)``."""
+    last, it2, st2 = None, 0, None
+    for delta in sorted({0.0, 0.5 * gamma_tol, 1e-4, 1e-3, 3e-3, 1e-2}):
+        try:
+            r2, s2 = r, s
+            if delta:
+                r2, s2, _, st2, i2 = _elimination(pt, solver, gopt * (1.0 + delta), eps,
+                                                  discrete, bound=rs_bound)
+                it2 += i2
+        except (SolverError, InfeasibleError) as exc:
+            last = exc
+            continue
+        out = None
+        try:
+            for tw in (1e-10, 1e-6, 1e-3):  # a larger penalty where the solver fails
+                try:
+                    out = _controller_lmi(pt, r2, s2, solver, discrete, theta_weight=tw)
+                    break
+                except SolverError as exc:
+                    last = exc
+        except InfeasibleError as exc:
+            last = exc
+        if out is None:
+            continue
+        it2 += out[7]
+        nrm = _verified(pt, out, out[4])
+        if nrm is None:
+            last = SolverError(f"controller LMI's controller misses its bound {out[4]:.8g}")
+            continue
+        if best is None or nrm < best[8]:
+            best = (*out, nrm)
+        if best[8] <= good:
+            break
+    return best, last, it2, st2
+
+
+def _reconstruct(pt: Partition, r: np.ndarray, s: np.ndarray, gopt: float, st1: str,
+                 solver: str, gamma_tol: float, eps: float, discrete: bool,
+                 good: float) -> tuple[tuple | None, Exception | None, int, str]:
     """The best verified controller from the elimination solution ``(R, S)`` at ``gopt``.
 
-    Step 2 of the module docstring (:func:`_backoff_scan`, then :func:`_homotopy` until a
-    controller reaches ``good``). Returns ``(best, last error, iterations)``, ``best`` as
+    Step 2 of the module docstring (:func:`_backoff_scan`, :func:`_homotopy`, then
+    :func:`_lyapunov_fallback`); stops once a controller reaches ``good``. Returns
+    ``(best, last error, iterations, centring status)``, ``best`` as
     ``(ak, bk, ck, dk, level, residual, status, iterations, norm)`` or ``None``.
     """
     # centring bound relative to the (balanced) solution's scale
@@ -683,7 +807,12 @@ def _reconstruct(pt: Partition, r: np.ndarray, s: np.ndarray, gopt: float, solve
     if start is not None:
         best, last_h, it_h = _homotopy(pt, solver, gopt, gamma_tol, discrete, good, best, start)
         last, it2 = last_h or last, it2 + it_h
-    return best, last, it2
+    st2 = st1
+    if best is None or best[8] > good:
+        best, last_f, it_f, st_f = _lyapunov_fallback(pt, r, s, gopt, solver, gamma_tol, eps,
+                                                      discrete, good, rs_bound, best)
+        last, it2, st2 = last_f or last, it2 + it_f, st_f or st1
+    return best, last, it2, st2
 
 
 def _scaled_elimination(pt: Partition, solver: str, eps: float, discrete: bool):
@@ -820,15 +949,16 @@ def lmi_continuous(
     st1 = first[4]
     gopt = min(x[3] for x in sets)
     good = gopt * (1.0 + max(gamma_tol, 1e-6))
-    best, last, it2 = None, None, 0
+    best, last, it2, st2 = None, None, 0, st1
     for pt_k, r_k, s_k, g_k, st_k in sets:
         # (each set judged against its own optimum: the spread rule's as before)
-        b_k, last_k, i_k = _reconstruct(pt_k, r_k, s_k, g_k, solver, gamma_tol, discrete,
-                                        g_k * (1.0 + max(gamma_tol, 1e-6)))
+        b_k, last_k, i_k, st2_k = _reconstruct(pt_k, r_k, s_k, g_k, st_k, solver, gamma_tol,
+                                               eps, discrete,
+                                               g_k * (1.0 + max(gamma_tol, 1e-6)))
         it2 += i_k
         last = last_k if last_k is not None else last
         if b_k is not None and (best is None or b_k[8] < best[8]):
-            best, st1 = b_k, st_k
+            best, st1, st2 = b_k, st_k, st2_k
         if best is not None and best[8] <= good:
             break
     if best is None:
@@ -840,7 +970,7 @@ def lmi_continuous(
     bk = bk * sy[None, :]
     ck = su[:, None] * ck
     dk = su[:, None] * dk * sy[None, :]
-    statuses = [st1, st3]
+    statuses = [st1, st2, st3]
     status = "optimal" if all(x == "optimal" for x in statuses) else "optimal_inaccurate"
     return LmiOutcome(ak, bk, ck, dk, gk * zs, gopt * zs, status, it1 + it2 + it3, resid,
                       nrm * zs)
