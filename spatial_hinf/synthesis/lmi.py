@@ -753,10 +753,14 @@ def _lyapunov_fallback(pt: Partition, r: np.ndarray, s: np.ndarray, gopt: float,
                        gamma_tol: float, eps: float, discrete: bool, good: float,
                        rs_bound: float, best: tuple | None):
     """The controller LMI on the closed-loop Lyapunov matrix built from ``(R, S)``: the
-    optimal pair, then centred ones at increasing (bounded) back-offs. Returns ``(best,
-    last error, iterations, centring status)``."""
+    optimal pair, then centred ones at increasing (bounded) back-offs, only at levels below
+    the best verified norm (the lemma's optimum at a centred pair lies near that pair's
+    level: its margin is all the controller can trade). Returns ``(best, last error,
+    iterations, centring status)``."""
     last, it2, st2 = None, 0, None
     for delta in sorted({0.0, 0.5 * gamma_tol, 1e-4, 1e-3, 3e-3, 1e-2}):
+        if delta and best is not None and gopt * (1.0 + delta) >= best[8]:
+            break
         try:
             r2, s2 = r, s
             if delta:
