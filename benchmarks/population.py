@@ -269,6 +269,25 @@ class Engine:
             self.proc = None
 
 
+#: The packages whose versions decide an engine's numbers (the SDP and LAPACK paths).
+PACKAGES = ("numpy", "scipy", "cvxpy", "clarabel", "control", "slycot")
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed versions of :data:`PACKAGES` (``None`` where absent): LMI answers near the
+    1e-4 agreement threshold move with the solver's and the BLAS's rounding, so a result
+    file names the versions it was measured with."""
+    from importlib import metadata
+
+    out: dict[str, str | None] = {}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
 def engine_label(src: Path | None) -> str:
     """``"<dir name>@<short commit>"`` of a checkout (``"installed"`` for ``None``)."""
     if src is None:
@@ -587,7 +606,8 @@ def main(argv: list[str] | None = None) -> int:
         meta = {"started": started, "argv": sys.argv, "methods": methods,
                 "gamma_tol": args.gamma_tol, "jobs": args.jobs, "seeds": args.seeds,
                 "classes": args.classes, "host": platform.node(), "cpus": os.cpu_count(),
-                "python": platform.python_version(), "engines": []}
+                "python": platform.python_version(), "packages": package_versions(),
+                "engines": []}
 
         def save(records: list[dict[str, Any]], final: bool = False) -> None:
             if args.out is None:
@@ -617,6 +637,7 @@ def main(argv: list[str] | None = None) -> int:
     save(records, final=True)
     print("engines: " + "; ".join(f"{e['label']} = {e['spatial_hinf']}"
                                    for e in meta["engines"]))
+    print("packages: " + ", ".join(f"{k} {v}" for k, v in meta["packages"].items()))
     tol = "engine default" if args.gamma_tol is None else f"{args.gamma_tol:g}"
     print(f"{len(items)} plants x {len(methods)} methods, gamma_tol {tol}, "
           f"{meta['elapsed_s']:.0f} s wall")
