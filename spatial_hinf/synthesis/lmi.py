@@ -794,13 +794,44 @@ def _lyapunov_fallback(pt: Partition, r: np.ndarray, s: np.ndarray, gopt: float,
     return best, last, it2, st2
 
 
+def _descend(pt: Partition, solver: str, gopt: float, gamma_tol: float, discrete: bool,
+             rs_bound: float, best: tuple) -> tuple[tuple, int]:
+    """Levels below a verified norm that undercuts the elimination optimum ``gopt``.
+
+    Where the optimal ``(R, S)`` are unbounded the SDP's optimum can lie above the infimum
+    (:func:`~spatial_hinf.synthesis.strategies._lmi_answer`); a verified norm below
+    ``gopt (1 - gamma_tol)`` proves that it does here, and that the change-of-variables
+    LMI has room below that optimum. The LMI is then posed at ``(1 - d)`` times the best
+    verified norm, ``d`` from ``gamma_tol / 2`` growing 4x while each level verifies (the
+    schedule of :func:`_backoff_scan`, downwards). Returns ``(best, iterations)``."""
+    it2 = 0
+    if not best[8] < gopt * (1.0 - gamma_tol):
+        return best, it2
+    d = 0.5 * gamma_tol
+    while d <= 2e-2:
+        g1 = best[8] * (1.0 - d)
+        try:
+            ak, bk, ck, dk, tv, st3, i3, _, _ = _cov_controller(pt, solver, g1, rs_bound,
+                                                                 discrete)
+        except (SolverError, InfeasibleError):
+            break
+        it2 += i3
+        nrm = _verified(pt, (ak, bk, ck, dk), g1)
+        if nrm is None or not nrm < best[8]:
+            break
+        best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
+        d *= 4.0
+    return best, it2
+
+
 def _reconstruct(pt: Partition, r: np.ndarray, s: np.ndarray, gopt: float, st1: str,
                  solver: str, gamma_tol: float, eps: float, discrete: bool,
                  good: float) -> tuple[tuple | None, Exception | None, int, str]:
     """The best verified controller from the elimination solution ``(R, S)`` at ``gopt``.
 
     Step 2 of the module docstring (:func:`_backoff_scan`, :func:`_homotopy`, then
-    :func:`_lyapunov_fallback`); stops once a controller reaches ``good``. Returns
+    :func:`_lyapunov_fallback`; these stop once a controller reaches ``good``), then
+    :func:`_descend`. Returns
     ``(best, last error, iterations, centring status)``, ``best`` as
     ``(ak, bk, ck, dk, level, residual, status, iterations, norm)`` or ``None``.
     """
@@ -816,6 +847,9 @@ def _reconstruct(pt: Partition, r: np.ndarray, s: np.ndarray, gopt: float, st1: 
         best, last_f, it_f, st_f = _lyapunov_fallback(pt, r, s, gopt, solver, gamma_tol, eps,
                                                       discrete, good, rs_bound, best)
         last, it2, st2 = last_f or last, it2 + it_f, st_f or st1
+    if best is not None:
+        best, it_d = _descend(pt, solver, gopt, gamma_tol, discrete, rs_bound, best)
+        it2 += it_d
     return best, last, it2, st2
 
 
