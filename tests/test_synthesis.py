@@ -230,6 +230,16 @@ def test_singular_discrete_d21_riccati(seed) -> None:
     _both_agree(P, nm, nc)
 
 
+def test_lmi_descends_below_an_optimistic_sdp_optimum() -> None:
+    """Seed 414 (continuous, D12 = 0): on its Tustin image a controller verifies 3.2e-4
+    below the elimination SDP's optimum (unbounded (R, S): the SDP stops above the
+    infimum). The LMI method then poses the change-of-variables LMI below that verified
+    norm (lmi._descend) and agrees with Riccati within 1e-4 (1.4e-5 measured; 1.2e-4 above
+    it without the descent)."""
+    P, nm, nc = random_plant(414)
+    _both_agree(P, nm, nc)
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(reason="the LMI stops 5e-4..7e-4 above Riccati on this plant (a documented "
                    "disagreement of benchmarks/results/population_old_vs_new.txt)", strict=False)

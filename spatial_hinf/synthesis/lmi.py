@@ -21,8 +21,9 @@ General (output-feedback) plants, :func:`lmi_continuous`:
    smallest ``delta`` (from ``gamma_tol / 2``, growing geometrically) whose controller
    verifies, then towards ``g`` by a homotopy in coordinates that follow the growth of
    ``(X, Y)``; if that misses ``gamma_tol``, also the controller LMI on the closed-loop
-   Lyapunov matrix built from centred ``(R, S)``. The best controller whose closed loop
-   verifiably achieves its level is returned.
+   Lyapunov matrix built from centred ``(R, S)``; where a verified norm undercuts the SDP
+   optimum (which it can for unbounded ``(R, S)``), levels below that norm. The best
+   controller whose closed loop verifiably achieves its level is returned.
 
 Disturbance-feedforward plants (``D21`` invertible, ``A - B1 D21^{-1} C2`` stable; the
 preview feedforward plant of paper eq. (9) with ``y = w``): the output-feedback optimum
