@@ -143,6 +143,21 @@ def test_search_brackets_and_never_trusts_an_acceptance() -> None:
     assert res.lower is None and opt <= res.norm <= opt * (1 + 1e-6)
 
 
+def test_search_counts_a_norm_equal_to_its_level_as_achieved() -> None:
+    """A central controller built near the optimum has a norm equal to its level up to the
+    norm's rounding (hinf_norm's upper bound lies up to 2e-9 above): such a level is
+    achieved, so the bisection goes on below it instead of stopping there."""
+    opt = 23.53
+
+    def evaluate(g: float) -> LevelOutcome:
+        if g < opt:
+            return LevelOutcome(None, np.inf, True, "below")
+        return LevelOutcome(("K", g), g * (1.0 + 1.5e-9), False)
+
+    res = verified_search(evaluate, 4.0, tol=1e-6, max_levels=80)
+    assert res.lower <= opt <= res.norm <= opt * (1 + 1.1e-6)
+
+
 def test_tighter_search_extends_the_looser_one() -> None:
     """The level sequence does not depend on tol: a tighter search never ends worse."""
     seen: dict[float, list[float]] = {}

@@ -32,12 +32,18 @@ __all__ = ["LevelOutcome", "SearchResult", "verified_search"]
 BRACKET_FACTOR = 4.0
 #: Bound on the levels spent on the bracket in each direction (4^12 = 1.7e7).
 MAX_BRACKET = 12
+#: Relative slack of "achieved": a certified norm is an upper bound up to ``2 rtol =
+#: 2e-9`` above the closed loop's norm (:func:`~spatial_hinf.synthesis.norms.hinf_norm`),
+#: and the norm of a central controller built at a level near the optimum tends to that
+#: level, so a norm within this accuracy of ``g`` demonstrates ``g``.
+ACHIEVED_RTOL = 1e-8
 
 
 @dataclass(frozen=True)
 class LevelOutcome:
     """What one level gave: the controller (or ``None``), its certified norm (``inf``
-    unless its closed loop is certified; the level is achieved when ``norm <= g``),
+    unless its closed loop is certified; the level is achieved when ``norm <= g`` to
+    the accuracy :data:`ACHIEVED_RTOL` of the norm),
     whether the algebraic test rejected the level, and why."""
 
     controller: Any
@@ -61,7 +67,8 @@ class SearchResult:
 
 def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol: float,
                     max_levels: int, floor: float = 0.0,
-                    first: float | None = None) -> SearchResult | None:
+                    first: float | None = None,
+                    achieved_rtol: float = ACHIEVED_RTOL) -> SearchResult | None:
     """Smallest certified level by geometric bisection (bounded), or ``None``.
 
     Parameters
@@ -69,7 +76,7 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
     evaluate : callable
         ``evaluate(g) -> LevelOutcome``; ``norm`` is the controller's certified norm
         (``inf`` if it has none); any finite one is a candidate, and the level counts as
-        achieved when ``norm <= g``.
+        achieved when ``norm <= g (1 + achieved_rtol)``.
     g0 : float
         First level; multiplied by :data:`BRACKET_FACTOR` until one certifies.
     tol : float
@@ -83,6 +90,10 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
         A level tried before the bracket, typically ``floor (1 + tol)``: when it is
         achieved the bracket is skipped (and with ``first <= floor (1 + tol)`` the search
         has converged); when it is not, it is the bisection's lower end.
+    achieved_rtol : float
+        Relative accuracy of the norm (:data:`ACHIEVED_RTOL`); 0 where the controllers are
+        central for another problem than the one their norm is measured on (then their
+        norm is not tied to the level).
     """
     best: list[Any] = [np.inf, None]
     lo = floor if floor > 0 else 0.0  # bisection's lower end
@@ -103,7 +114,7 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
             best[:] = [out.norm, out.controller]
         if out.rejected:
             rejected.append(g)
-        return bool(out.norm <= g)
+        return bool(out.norm <= g * (1.0 + achieved_rtol))
 
     g = float(g0)
     first_achieved = first is not None and run(float(first))

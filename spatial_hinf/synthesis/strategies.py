@@ -46,7 +46,7 @@ from .riccati import (
     fi_solution,
     rank_deficient,
 )
-from .search import LevelOutcome, verified_search
+from .search import ACHIEVED_RTOL, LevelOutcome, verified_search
 
 __all__ = ["STRATEGIES", "Strategy", "Candidate", "run_table", "strategy_table"]
 
@@ -169,8 +169,10 @@ def riccati_search(pt: Partition, opts: SynthesisOptions, tol: float, eps: float
         return LevelOutcome(kb, nrm, False, why)
 
     floor = d_bound if eps == 0.0 else 0.0
+    # a regularised level's central controller is central for the regularised plant, not
+    # for pt: its norm on pt is not tied to the level
     res = verified_search(evaluate, _start_level(pt), tol=tol, max_levels=opts.max_levels,
-                          floor=floor)
+                          floor=floor, achieved_rtol=ACHIEVED_RTOL if eps == 0.0 else 0.0)
     return res, chain.names
 
 
