@@ -300,17 +300,22 @@ def _lmi_answer(pt: Partition, chain: Chain, out: Any, opts: SynthesisOptions,
     stops with its residuals small relative to its large iterates, and its objective can
     then lie above the infimum by far more than its tolerance. So the optimum only
     proposes levels, ``(1 - rtol 10^j)`` times it (``rtol =``
-    :attr:`SynthesisOptions.lmi_bound_rtol`, ``j = 0, 1, 2``), and the largest one the exact
-    Riccati test of ``pt`` rejects (:func:`largest_rejected`) is the bound. ``bound=False``: none is
-    claimed (the Tustin image of a singular continuous plant keeps its zero at ``z = -1``,
-    on the unit circle, where the discrete test's rejections bound nothing). The optimum
-    itself is returned in every case, as the estimate :func:`_settled` compares with."""
+    :attr:`SynthesisOptions.lmi_bound_rtol`, ``j = 0, 1, 2``), with the controller's norm
+    divided by ``1 + gamma_tol`` (rejected, it makes the answer converged), and the largest
+    one the exact Riccati test of ``pt`` rejects (:func:`largest_rejected`) is the bound.
+    ``bound=False``: none is claimed (the Tustin image of a singular continuous plant keeps
+    its zero at ``z = -1``, on the unit circle, where the discrete test's rejections bound
+    nothing). The optimum itself is returned in every case, as the estimate
+    :func:`_settled` compares with."""
     f = chain.level_factor
     k = chain.invert((out.ak, out.bk, out.ck, out.dk))
     low = None
     if bound:
-        low = largest_rejected(pt, [out.gamma_opt * f * (1.0 - opts.lmi_bound_rtol * 10.0 ** j)
-                                    for j in range(3)], opts)
+        levels = [out.gamma_opt * f * (1.0 - opts.lmi_bound_rtol * 10.0 ** j) for j in range(3)]
+        # and the level whose rejection proves the controller's norm within gamma_tol of
+        # the optimum (the optimum can lie below the norm by the reconstruction's loss)
+        levels.append(out.norm * f / (1.0 + opts.gamma_tol))
+        low = largest_rejected(pt, levels, opts)
     return k, out.gamma * f, low, out.gamma_opt * f, out.status, out.iterations, chain.names
 
 
