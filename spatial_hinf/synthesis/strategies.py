@@ -313,8 +313,9 @@ def _lmi_answer(pt: Partition, chain: Chain, out: Any, opts: SynthesisOptions,
     if bound:
         levels = [out.gamma_opt * f * (1.0 - opts.lmi_bound_rtol * 10.0 ** j) for j in range(3)]
         # and the level whose rejection proves the controller's norm within gamma_tol of
-        # the optimum (the optimum can lie below the norm by the reconstruction's loss)
-        levels.append(out.norm * f / (1.0 + opts.gamma_tol))
+        # the optimum (the optimum can lie below the norm by the reconstruction's loss),
+        # for the norm as the certificate recomputes it (to ACHIEVED_RTOL)
+        levels.append(out.norm * f * (1.0 + ACHIEVED_RTOL) / (1.0 + opts.gamma_tol))
         low = largest_rejected(pt, levels, opts)
     return k, out.gamma * f, low, out.gamma_opt * f, out.status, out.iterations, chain.names
 
