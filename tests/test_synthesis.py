@@ -240,6 +240,23 @@ def test_lmi_descends_below_an_optimistic_sdp_optimum() -> None:
     _both_agree(P, nm, nc)
 
 
+@pytest.mark.parametrize("seed, method", [(2, "lmi"), (406, "riccati")])
+def test_regular_plant_answer_is_proven_converged(seed: int, method: str) -> None:
+    """Regular continuous plants: the answer is proven within gamma_tol of the optimum.
+    Seed 2, LMI: the row offers the level norm / (1 + gamma_tol) to the exact Riccati test
+    (before that level allowed for the norm's rounding the answer stayed feasible, 1.0006e-5
+    from its bound). Seed 406, Riccati: a level whose central controller's norm equals it
+    to rounding counts as achieved (the search used to stop there, 1.1e-4 above the
+    optimum, with the bracket open). The bound is below the other method's answer."""
+    P, nm, nc = random_plant(seed)
+    tol = 1e-5
+    r = hinfsyn(P, nm, nc, method=method, gamma_tol=tol)
+    other = hinfsyn(P, nm, nc, method="riccati" if method == "lmi" else "lmi", gamma_tol=tol)
+    assert r.status == "converged", r.report()
+    assert r.gamma_lower <= r.gamma <= r.gamma_lower * (1 + tol)
+    assert r.gamma_lower <= other.gamma
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(reason="the LMI stops 5e-4..7e-4 above Riccati on this plant (a documented "
                    "disagreement of benchmarks/results/population_old_vs_new.txt)", strict=False)
