@@ -78,9 +78,15 @@ def test_sb10dd_lmi(sb10dd, domain) -> None:
     P, nm, nc = sb10dd
     r = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-6, domain=domain)
     _check_result(r, P, nm, nc)
-    # the LMI's bound carries the solver's accuracy (lmi_bound_rtol = 1e-5): it cannot
-    # prove 1e-6, and says so
-    assert r.status == "feasible"
+    # the SDP optimum's levels carry the solver's accuracy (lmi_bound_rtol = 1e-5) and
+    # cannot prove 1e-6; the level norm / (1 + gamma_tol) can (measured: discrete, bound
+    # 111.2931426, 9.9e-7 below the answer): "converged" only with a bound that the
+    # answer is within gamma_tol of and that is consistent with SLICOT's optimum
+    if r.status == "converged":
+        assert r.gamma <= r.gamma_lower * (1 + 1e-6)
+        assert r.gamma_lower <= GAMMA_SB10DD * (1 + 1e-7)
+    else:
+        assert r.status == "feasible"
     assert r.gamma == pytest.approx(GAMMA_SB10DD, rel=1e-5)
 
 
