@@ -686,6 +686,15 @@ def lmi_df_discrete(pt: Partition, di: np.ndarray, *, solver: str = "CLARABEL",
     return replace(out, ck=su[:, None] * out.ck, dk=su[:, None] * out.dk)
 
 
+def _verified_cov(pt: Partition, solver: str, g1: float, bound: float, discrete: bool):
+    """The centred change-of-variables controller at ``g1`` (:func:`_cov_controller`, whose
+    errors it raises) as ``(best, X, Y, iterations)``: ``best`` in the layout of
+    :func:`_reconstruct` when its closed loop verifiably achieves ``g1``, else ``None``."""
+    ak, bk, ck, dk, tv, st, it, xv, yv = _cov_controller(pt, solver, g1, bound, discrete)
+    nrm = _verified(pt, (ak, bk, ck, dk), g1)
+    return (None if nrm is None else (ak, bk, ck, dk, g1, tv, st, 0, nrm)), xv, yv, it
+
+
 def _backoff_scan(pt: Partition, solver: str, gopt: float, gamma_tol: float, discrete: bool,
                   rs_bound: float):
     """The first centred change-of-variables controller that verifies, at ``gopt (1 +
@@ -700,12 +709,10 @@ def _backoff_scan(pt: Partition, solver: str, gopt: float, gamma_tol: float, dis
     while delta <= 2e-2:
         g1 = max(gopt, ZERO_OPTIMUM) * (1.0 + delta)
         try:
-            ak, bk, ck, dk, tv, st3, i3, xv, yv = _cov_controller(pt, solver, g1, rs_bound,
-                                                                   discrete)
+            cand, xv, yv, i3 = _verified_cov(pt, solver, g1, rs_bound, discrete)
             it2 += i3
-            nrm = _verified(pt, (ak, bk, ck, dk), g1)
-            if nrm is not None:
-                return (ak, bk, ck, dk, g1, tv, st3, 0, nrm), (delta, xv, yv), last, it2
+            if cand is not None:
+                return cand, (delta, xv, yv), last, it2
             last = SolverError(f"reconstructed controller misses gamma = {g1:.8g}")
         except (SolverError, InfeasibleError) as exc:
             last = exc
@@ -735,16 +742,14 @@ def _homotopy(pt: Partition, solver: str, gopt: float, gamma_tol: float, discret
                 break
             g1 = gopt * (1.0 + d0 / fac)
             try:
-                ak, bk, ck, dk, tv, st3, i3, xn, yn = _cov_controller(
-                    nb, solver, g1, 4e2 * max(sig, 1.0), discrete)
+                cand, xn, yn, i3 = _verified_cov(nb, solver, g1, 4e2 * max(sig, 1.0), discrete)
             except (SolverError, InfeasibleError) as exc:
                 last = exc
                 continue
             it2 += i3
-            nrm = _verified(nb, (ak, bk, ck, dk), g1)
-            if nrm is not None:
-                if nrm < best[8]:
-                    best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
+            if cand is not None:
+                if cand[8] < best[8]:
+                    best = cand
                 start, cur = (d0 / fac, xn, yn), nb
                 break
     return best, last, it2
@@ -812,15 +817,13 @@ def _descend(pt: Partition, solver: str, gopt: float, gamma_tol: float, discrete
     while d <= 2e-2:
         g1 = best[8] * (1.0 - d)
         try:
-            ak, bk, ck, dk, tv, st3, i3, _, _ = _cov_controller(pt, solver, g1, rs_bound,
-                                                                 discrete)
+            cand, _, _, i3 = _verified_cov(pt, solver, g1, rs_bound, discrete)
         except (SolverError, InfeasibleError):
             break
         it2 += i3
-        nrm = _verified(pt, (ak, bk, ck, dk), g1)
-        if nrm is None or not nrm < best[8]:
+        if cand is None or not cand[8] < best[8]:
             break
-        best = (ak, bk, ck, dk, g1, tv, st3, 0, nrm)
+        best = cand
         d *= 4.0
     return best, it2
 
