@@ -250,3 +250,78 @@ def test_synthesis_is_below_the_design_code() -> None:
             if any(x in mod for x in ("plant", "feedforward", "simulation", "wafer_stage")):
                 bad.append(f"{path.name}: {mod} ({top})")
     assert not bad, bad
+
+
+def _textbook_brl(pt, x, g: float, discrete: bool, which: str) -> np.ndarray:
+    """The bounded-real-lemma matrix of the elimination LMI in ``R`` or ``S``, written out
+    block by block as in Gahinet & Apkarian (1994), Thm. 4.3 (discrete: its discrete form)."""
+    a, b1, c1, d11 = pt.A, pt.B1, pt.C1, pt.D11
+    m1, p1 = b1.shape[1], c1.shape[0]
+    if which == "R":
+        top = (a @ x @ a.T - x, a @ x @ c1.T) if discrete else (a @ x + x @ a.T, x @ c1.T)
+        mid = c1 @ x @ c1.T if discrete else 0.0 * np.eye(p1)
+        return np.block([[top[0], top[1], b1], [top[1].T, mid - g * np.eye(p1), d11],
+                         [b1.T, d11.T, -g * np.eye(m1)]])
+    top = (a.T @ x @ a - x, a.T @ x @ b1) if discrete else (a.T @ x + x @ a, x @ b1)
+    mid = b1.T @ x @ b1 if discrete else 0.0 * np.eye(m1)
+    return np.block([[top[0], top[1], c1.T], [top[1].T, mid - g * np.eye(m1), d11.T],
+                     [c1, d11, -g * np.eye(p1)]])
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_elimination_map_is_the_textbook_lmi(discrete) -> None:
+    """The affine data ``(K, C, G)`` the elimination LMIs are compiled with reproduce the
+    kernel congruence ``W^T M(X, g) W`` of the block formulas for any ``X`` and ``g``."""
+    from spatial_hinf.synthesis import lmi
+
+    P, nmeas, ncon, _ = _plant(3, discrete, d22=False)
+    pt = partition(P, nmeas, ncon)
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((pt.n, pt.n))
+    x, g = x + x.T, 1.7
+    kernels = (lmi._null(np.hstack([pt.B2.T, pt.D12.T])), lmi._null(np.hstack([pt.C2, pt.D21])))
+    for which, ker, (k, gm, f) in zip("RS", kernels, lmi._brl_blocks(pt, discrete, False),
+                                      strict=True):
+        q = pt.dims[0 if which == "R" else 2]
+        w = np.block([[ker, np.zeros((ker.shape[0], q))], [np.zeros((q, ker.shape[1])), np.eye(q)]])
+        want = w.T @ _textbook_brl(pt, x, g, discrete, which) @ w
+        lead = (k @ x.reshape(-1, order="F")).reshape(gm.shape, order="F") + g * gm
+        got = np.block([[lead, f], [f.T, -g * np.eye(q)]])
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+
+
+def test_compiled_lmis_carry_no_state_between_plants() -> None:
+    """An LMI compiled once per shape gives a plant the same answer whether or not another
+    plant of that shape was solved before it (only the parameter values change)."""
+    from spatial_hinf.synthesis import lmi
+
+    pts = [partition(_plant(s, False, d22=False)[0], 1, 1) for s in (4, 5)]
+
+    def answers(pt):
+        r, s, g, _, _ = lmi._elimination(pt, "CLARABEL", None, 1e-9)
+        out = lmi._cov_controller(pt, "CLARABEL", 1.01 * g, 1e4)
+        return np.concatenate([r.ravel(), s.ravel(), [g, out[4]], out[7].ravel()])
+
+    lmi._elimination_problem.cache_clear()
+    lmi._cov_problem.cache_clear()
+    fresh = answers(pts[1])
+    answers(pts[0])
+    np.testing.assert_array_equal(answers(pts[1]), fresh)
+
+
+def test_compiled_lmis_are_not_shared_between_threads() -> None:
+    """Two threads solving plants of one shape at once get the answers each gets alone
+    (a compiled problem's parameter values are its state)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from spatial_hinf.synthesis import lmi
+
+    pts = [partition(_plant(s, False, d22=False)[0], 1, 1) for s in (4, 5)]
+
+    def level(pt):
+        return lmi._elimination(pt, "CLARABEL", None, 1e-9)[2]
+
+    alone = [level(pt) for pt in pts]
+    with ThreadPoolExecutor(2) as pool:
+        together = list(pool.map(level, pts * 3))
+    np.testing.assert_array_equal(together, alone * 3)

@@ -34,6 +34,13 @@ bilinear image of such a plant can have ``D12 = P12(-1) ~ 0``).
 A singular plant (rank-deficient ``D12``/``D21``) needs no special treatment: only the
 kernels change.
 
+The elimination and change-of-variables LMIs are posed with the plant's data as cvxpy
+parameters, affine in them times the unknowns (cvxpy's DPP rules; products of two data
+matrices with one unknown enter through Kronecker factors, ``vec(P X Q) = (Q^T kron P)
+vec(X)``). Each shape is compiled once per thread (:func:`_per_shape`); the levels,
+coordinates and plants that follow only substitute values. The data keep the zero blocks
+of the textbook forms, whose sparsity the solver's chordal decomposition uses.
+
 References
 ----------
 P. Gahinet and P. Apkarian, "A linear matrix inequality approach to H-infinity control",
@@ -46,6 +53,9 @@ Sec. 16.7 (disturbance feedforward).
 
 from __future__ import annotations
 
+import functools
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -202,47 +212,90 @@ def _solve(prob: cp.Problem, solver: str, stage: str) -> tuple[str, int]:
     return status, it
 
 
-def _brl_blocks(pt: Partition, r: Any, s: Any, g: Any, discrete: bool, fi_only: bool):
+def _per_shape(build: Callable[..., tuple]) -> Callable[..., tuple]:
+    """``build`` cached per argument tuple (a problem's shape) and thread: the LMIs are
+    posed with their data as cvxpy parameters (DPP), so a shape is compiled once and later
+    solves only substitute values; a compiled problem's parameter values are its state, so
+    no two threads share one. The 128 most recent shapes per thread are kept."""
+    cached = functools.lru_cache(maxsize=128)(lambda thread, *args: build(*args))
+
+    @functools.wraps(build)
+    def get(*args: Any) -> tuple:
+        return cached(threading.get_ident(), *args)
+
+    get.cache_clear = cached.cache_clear  # type: ignore[attr-defined]
+    return get
+
+
+def _brl_blocks(pt: Partition, discrete: bool, fi_only: bool) -> list[tuple]:
     """The bounded-real-lemma matrices of the elimination LMIs in ``R`` and ``S``
-    (Gahinet & Apkarian 1994, Thm. 4.3; discrete: the formulas of the docs page), before
-    the congruence with the kernels; ``S``'s is ``None`` for the full-information problem."""
+    (Gahinet & Apkarian 1994, Thm. 4.3; discrete: the formulas of the docs page), after
+    the congruence with ``diag(N, I)`` (``N`` the kernel), as data of an affine map: per
+    inequality ``(K, G, F)`` with
+    ``diag(N, I)^T M(X, g) diag(N, I) = [[mat(K vec(X)) + g G, F], [F^T, -g I]]``
+    (``vec``, ``mat`` column-major); only ``R``'s for the full-information problem.
+
+    ``M`` has the leading block ``U X E^T + E X U^T`` (continuous) or ``U X U^T - E X E^T``
+    (discrete) with ``-g I`` added to its lower right, ``E = [I; 0]``, ``U = [A; C1]`` and
+    ``F = N^T [B1; D11]`` for ``R``, ``U = [A^T; B1^T]`` and ``F = N^T [C1^T; D11^T]`` for
+    ``S``. With ``vec(P X Q) = (Q^T kron P) vec(X)`` the map is affine in its data times
+    the unknowns (so the LMI is compiled once per shape), and the blocks keep the zero
+    structure of the textbook form.
+    """
     a, b1, c1, d11 = pt.A, pt.B1, pt.C1, pt.D11
+    n = pt.n
     m1, _, p1, _ = pt.dims
-    if discrete:
-        mr = cp.bmat(
-            [
-                [a @ r @ a.T - r, a @ r @ c1.T, b1],
-                [c1 @ r @ a.T, c1 @ r @ c1.T - g * np.eye(p1), d11],
-                [b1.T, d11.T, -g * np.eye(m1)],
-            ]
-        )
+    sides = [(_null(np.hstack([pt.B2.T, pt.D12.T])), np.vstack([a, c1]), np.vstack([b1, d11]))]
+    if not fi_only:
+        sides.append((_null(np.hstack([pt.C2, pt.D21])), np.vstack([a.T, b1.T]),
+                      np.vstack([c1.T, d11.T])))
+    out = []
+    for ker, u, off in sides:
+        wu, we = ker.T @ u, ker[:n].T
+        k = np.kron(wu, wu) - np.kron(we, we) if discrete else np.kron(we, wu) + np.kron(wu, we)
+        out.append((k, -ker[n:].T @ ker[n:], ker.T @ off))
+    return out
+
+
+@_per_shape
+def _elimination_problem(n: int, sizes: tuple[tuple[int, int], ...], centring: bool):
+    """The elimination problem for kernels and outer blocks of ``sizes`` (one pair per
+    inequality of :func:`_brl_blocks`), compiled once: ``(problem, parameters, (R, S, g or
+    t))``. The optimum minimises ``g`` at the strictness margin ``eps``; the centring
+    problem maximises the margin ``t`` at a fixed level ``g`` with ``R, S <= bound I`` (the
+    optimum may lie at infinity when the Riccati solutions are singular)."""
+    r = cp.Variable((n, n), symmetric=True)
+    s = cp.Variable((n, n), symmetric=True) if len(sizes) > 1 else None
+    par: dict[str, Any] = {}
+    if centring:
+        marg, g = cp.Variable(), cp.Parameter(nonneg=True)
+        par["bound"], par["g"] = cp.Parameter(nonneg=True), g
     else:
-        mr = cp.bmat(
-            [
-                [a @ r + r @ a.T, r @ c1.T, b1],
-                [c1 @ r, -g * np.eye(p1), d11],
-                [b1.T, d11.T, -g * np.eye(m1)],
-            ]
-        )
-    if fi_only:
-        ms = None
-    elif discrete:
-        ms = cp.bmat(
-            [
-                [a.T @ s @ a - s, a.T @ s @ b1, c1.T],
-                [b1.T @ s @ a, b1.T @ s @ b1 - g * np.eye(m1), d11.T],
-                [c1, d11, -g * np.eye(p1)],
-            ]
-        )
+        g, marg = cp.Variable(nonneg=True), cp.Parameter(nonneg=True)
+        par["eps"] = marg
+    cons = []
+    for i, (x, (k, q)) in enumerate(zip((r, s)[:len(sizes)], sizes, strict=True)):
+        if not k:  # (the block is -g I)
+            cons.append(g >= marg)
+            continue
+        kp, gp, fp = cp.Parameter((k * k, n * n)), cp.Parameter((k, k)), cp.Parameter((k, q))
+        par[f"K{i}"], par[f"G{i}"], par[f"F{i}"] = kp, gp, fp
+        # (at a fixed level G holds g G: a product of two parameters is not affine)
+        lead = cp.reshape(kp @ cp.vec(x, order="F"), (k, k), order="F")
+        lead = lead + (gp if centring else g * gp)
+        cons.append(_sym(cp.bmat([[lead, fp], [fp.T, -g * np.eye(q)]])) << -marg * np.eye(k + q))
+    if s is None:
+        cons.append(r >> marg * np.eye(n))
     else:
-        ms = cp.bmat(
-            [
-                [a.T @ s + s @ a, s @ b1, c1.T],
-                [b1.T @ s, -g * np.eye(m1), d11.T],
-                [c1, d11, -g * np.eye(p1)],
-            ]
-        )
-    return mr, ms
+        cons.append(cp.bmat([[r, np.eye(n)], [np.eye(n), s]]) >> marg * np.eye(2 * n))
+    if centring:
+        cons += [r << par["bound"] * np.eye(n), marg <= 1.0]
+        if s is not None:
+            cons.append(s << par["bound"] * np.eye(n))
+        prob = cp.Problem(cp.Maximize(marg), cons)
+    else:
+        prob = cp.Problem(cp.Minimize(g), cons)
+    return prob, par, (r, s, marg if centring else g)
 
 
 def _elimination(
@@ -254,49 +307,29 @@ def _elimination(
     bound: float = 1e4,
     fi_only: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, float, str, int]:
-    """Elimination LMIs; ``fi_only`` keeps only the ``R`` inequality with ``R > 0`` (the
-    full-information problem: the ``S`` inequality and the coupling are then void)."""
-    n = pt.n
-    m1, _, p1, _ = pt.dims
-    n12 = _null(np.hstack([pt.B2.T, pt.D12.T]))  # (n+p1) x k1
-    n21 = _null(np.hstack([pt.C2, pt.D21]))  # (n+m1) x k2
-    r = cp.Variable((n, n), symmetric=True)
-    s = cp.Variable((n, n), symmetric=True)
-    cons = []
-    if gamma_fixed is None:
-        g = cp.Variable(nonneg=True)
-        t = None
+    """Elimination LMIs (:func:`_brl_blocks`, :func:`_elimination_problem`); ``fi_only``
+    keeps only the ``R`` inequality with ``R > 0`` (the full-information problem: the ``S``
+    inequality and the coupling are then void)."""
+    blocks = _brl_blocks(pt, discrete, fi_only)
+    centring = gamma_fixed is not None
+    prob, par, (r, s, v) = _elimination_problem(
+        pt.n, tuple((gm.shape[0], f.shape[1]) for _, gm, f in blocks), centring)
+    for i, (k, gm, f) in enumerate(blocks):
+        if gm.shape[0]:
+            par[f"K{i}"].value = k
+            par[f"G{i}"].value = gamma_fixed * gm if centring else gm
+            par[f"F{i}"].value = f
+    if centring:
+        par["bound"].value, par["g"].value = bound, gamma_fixed
     else:
-        g = gamma_fixed
-        t = cp.Variable()
-    marg = eps if t is None else t
-    w1 = sla.block_diag(n12, np.eye(m1))
-    w2 = sla.block_diag(n21, np.eye(p1))
-    mr, ms = _brl_blocks(pt, r, s, g, discrete, fi_only)
-    if w1.shape[1]:
-        cons.append(_sym(w1.T @ mr @ w1) << -marg * np.eye(w1.shape[1]))
-    if fi_only:
-        cons.append(r >> marg * np.eye(n))
-    else:
-        if w2.shape[1]:
-            cons.append(_sym(w2.T @ ms @ w2) << -marg * np.eye(w2.shape[1]))
-        cons.append(cp.bmat([[r, np.eye(n)], [np.eye(n), s]]) >> marg * np.eye(2 * n))
-    if t is None:
-        obj = cp.Minimize(g)
-    else:
-        # centring: bounded R, S (the optimum of step 1 may lie at infinity when the
-        # Riccati solutions are singular), maximal margin
-        cons += [r << bound * np.eye(n), t <= 1.0]
-        if not fi_only:
-            cons.append(s << bound * np.eye(n))
-        obj = cp.Maximize(t)
-    prob = cp.Problem(obj, cons)
-    status, it = _solve(prob, solver, "elimination LMI" if t is None else "centring LMI")
-    gval = float(g.value) if t is None else float(gamma_fixed)
-    if t is not None and not float(t.value) > 0:
+        par["eps"].value = eps
+    status, it = _solve(prob, solver, "elimination LMI" if not centring else "centring LMI")
+    if centring and not float(v.value) > 0:
         raise InfeasibleError(f"centring LMI: no strictly feasible (R, S) within the bound "
-                              f"{bound:.3g} at gamma = {gval:.8g} (margin {float(t.value):.3g})")
-    return np.array(r.value), (None if fi_only else np.array(s.value)), gval, status, it
+                              f"{bound:.3g} at gamma = {gamma_fixed:.8g} (margin "
+                              f"{float(v.value):.3g})")
+    gval = float(gamma_fixed) if centring else float(v.value)
+    return np.array(r.value), (None if s is None else np.array(s.value)), gval, status, it
 
 
 def _closed_loop_data(pt: Partition, r: np.ndarray, s: np.ndarray):
@@ -410,21 +443,59 @@ def _cov_explicit(pt: Partition, xv: np.ndarray, yv: np.ndarray, ah: np.ndarray,
     return ak, bk, ck, dk
 
 
-def _cov_brl(pt: Partition, x: Any, y: Any, ah: Any, bh: Any, ch: Any, dh: Any, pv: Any,
-             g: float, discrete: bool) -> Any:
+class _CovData:
+    """The plant data of the change-of-variables LMI as cvxpy parameters, for one shape.
+
+    The products ``L DK R`` of two plant matrices with the controller unknown ``Dhat`` are
+    posed as ``kron(R^T, L) vec(Dhat)`` with the Kronecker factor a parameter, so that the
+    LMI is affine in the parameters times the unknowns (cvxpy's DPP rules): it is then
+    compiled once per shape and only its data change between levels and coordinates.
+    """
+
+    def __init__(self, n: int, m1: int, m2: int, p1: int, p2: int, zero: frozenset[str]):
+        shapes = {"A": (n, n), "B1": (n, m1), "B2": (n, m2), "C1": (p1, n), "C2": (p2, n),
+                  "D11": (p1, m1), "D12": (p1, m2), "D21": (p2, m1)}
+        # a matrix that is zero is a constant: the conic data keep its sparsity
+        for name, shape in shapes.items():
+            setattr(self, name, np.zeros(shape) if name in zero else cp.Parameter(shape))
+        self.g, self.bound = cp.Parameter(nonneg=True), cp.Parameter(nonneg=True)
+        self._kron = {(lft, rgt): cp.Parameter((shapes[lft][0] * shapes[rgt][1], m2 * p2))
+                      for lft in ("B2", "D12") for rgt in ("C2", "D21")
+                      if lft not in zero and rgt not in zero}
+
+    def set(self, pt: Partition, g: float, bound: float) -> None:
+        for name in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21"):
+            par = getattr(self, name)
+            if isinstance(par, cp.Parameter):
+                par.value = getattr(pt, name)
+        self.g.value, self.bound.value = g, bound
+        for (lft, rgt), k in self._kron.items():
+            k.value = np.kron(getattr(pt, rgt).T, getattr(pt, lft))
+
+    def sandwich(self, lft: str, dh: Any, rgt: str) -> Any:
+        """``L Dhat R`` for the plant matrices named ``lft``, ``rgt``."""
+        shape = (getattr(self, lft).shape[0], getattr(self, rgt).shape[1])
+        if (lft, rgt) not in self._kron:
+            return np.zeros(shape)
+        return cp.reshape(self._kron[(lft, rgt)] @ cp.vec(dh, order="F"), shape, order="F")
+
+
+def _cov_brl(pd: _CovData, x: Any, y: Any, ah: Any, bh: Any, ch: Any, dh: Any, pv: Any,
+             discrete: bool) -> Any:
     """The closed loop's bounded real lemma in the change-of-variables unknowns
     (Scherer, Gahinet & Chilali 1997), as one symmetric matrix that is positive definite
-    when the level ``g`` is achieved (:func:`_cov_controller`); ``pv = [[Y, I], [I, X]]``."""
-    a, b1, b2, c1, c2 = pt.A, pt.B1, pt.B2, pt.C1, pt.C2
-    d11, d12, d21 = pt.D11, pt.D12, pt.D21
-    n = pt.n
-    m1, _, p1, _ = pt.dims
+    when the level ``pd.g`` is achieved (:func:`_cov_controller`); ``pv = [[Y, I], [I, X]]``."""
+    a, b1, b2, c1, c2 = pd.A, pd.B1, pd.B2, pd.C1, pd.C2
+    d11, d12, d21, g = pd.D11, pd.D12, pd.D21, pd.g
+    n, m1, p1 = a.shape[0], b1.shape[1], c1.shape[0]
+    b2dc2, b2dd21 = pd.sandwich("B2", dh, "C2"), pd.sandwich("B2", dh, "D21")
+    d12dc2, d12dd21 = pd.sandwich("D12", dh, "C2"), pd.sandwich("D12", dh, "D21")
     if discrete:
         # Pi^T P Acl Pi, Pi^T P Bcl, Ccl Pi and Dcl in the new variables
-        at = cp.bmat([[a @ y + b2 @ ch, a + b2 @ dh @ c2], [ah, x @ a + bh @ c2]])
-        bt = cp.vstack([b1 + b2 @ dh @ d21, x @ b1 + bh @ d21])
-        ct = cp.hstack([c1 @ y + d12 @ ch, c1 + d12 @ dh @ c2])
-        dt_ = d11 + d12 @ dh @ d21
+        at = cp.bmat([[a @ y + b2 @ ch, a + b2dc2], [ah, x @ a + bh @ c2]])
+        bt = cp.vstack([b1 + b2dd21, x @ b1 + bh @ d21])
+        ct = cp.hstack([c1 @ y + d12 @ ch, c1 + d12dc2])
+        dt_ = d11 + d12dd21
         z2 = np.zeros((2 * n, p1))
         return _sym(cp.bmat([
             [pv, at, bt, z2],
@@ -436,18 +507,42 @@ def _cov_brl(pt: Partition, x: Any, y: Any, ah: Any, bh: Any, ch: Any, dh: Any, 
     bc2 = bh @ c2
     m11 = a @ y + y @ a.T + b2c + b2c.T
     m22 = a.T @ x + x @ a + bc2 + bc2.T
-    m21 = ah + (a + b2 @ dh @ c2).T
-    m31 = (b1 + b2 @ dh @ d21).T
+    m21 = ah + (a + b2dc2).T
+    m31 = (b1 + b2dd21).T
     m32 = (x @ b1 + bh @ d21).T
     m41 = c1 @ y + d12 @ ch
-    m42 = c1 + d12 @ dh @ c2
-    m43 = d11 + d12 @ dh @ d21
+    m42 = c1 + d12dc2
+    m43 = d11 + d12dd21
     return -_sym(cp.bmat([
         [m11, m21.T, m31.T, m41.T],
         [m21, m22, m32.T, m42.T],
         [m31, m32, -g * np.eye(m1), m43.T],
         [m41, m42, m43, -g * np.eye(p1)],
     ]))
+
+
+@_per_shape
+def _cov_problem(n: int, m1: int, m2: int, p1: int, p2: int, discrete: bool,
+                 zero: frozenset[str]):
+    """The change-of-variables problem of one shape, compiled once (:class:`_CovData`):
+    ``(problem, data, (t, X, Y, Ahat, Bhat, Chat, Dhat))``."""
+    pd = _CovData(n, m1, m2, p1, p2, zero)
+    x = cp.Variable((n, n), symmetric=True)
+    y = cp.Variable((n, n), symmetric=True)
+    ah = cp.Variable((n, n))
+    bh = cp.Variable((n, p2))
+    ch = cp.Variable((m2, n))
+    dh = cp.Variable((m2, p2))
+    t = cp.Variable()
+    pv = cp.bmat([[y, np.eye(n)], [np.eye(n), x]])
+    brl = _cov_brl(pd, x, y, ah, bh, ch, dh, pv, discrete)
+    cons = [
+        brl >> t * np.eye(brl.shape[0]),
+        pv >> t * np.eye(2 * n),
+        x << pd.bound * np.eye(n), y << pd.bound * np.eye(n),
+        t <= 1.0,
+    ]
+    return cp.Problem(cp.Maximize(t), cons), pd, (t, x, y, ah, bh, ch, dh)
 
 
 def _cov_controller(
@@ -474,25 +569,10 @@ def _cov_controller(
 
     Returns ``(ak, bk, ck, dk, margin, status, iterations, X, Y)``.
     """
-    n = pt.n
-    m2, p2 = pt.B2.shape[1], pt.C2.shape[0]
-    x = cp.Variable((n, n), symmetric=True)
-    y = cp.Variable((n, n), symmetric=True)
-    ah = cp.Variable((n, n))
-    bh = cp.Variable((n, p2))
-    ch = cp.Variable((m2, n))
-    dh = cp.Variable((m2, p2))
-    t = cp.Variable()
-    pv = cp.bmat([[y, np.eye(n)], [np.eye(n), x]])
-    brl = _cov_brl(pt, x, y, ah, bh, ch, dh, pv, gamma_fixed, discrete)
-    brl = brl >> t * np.eye(brl.shape[0])
-    cons = [
-        brl,
-        pv >> t * np.eye(2 * n),
-        x << bound * np.eye(n), y << bound * np.eye(n),
-        t <= 1.0,
-    ]
-    prob = cp.Problem(cp.Maximize(t), cons)
+    m1, m2, p1, p2 = pt.dims
+    zero = frozenset(k for k in ("B1", "C1", "D11", "D12", "D21") if not np.any(getattr(pt, k)))
+    prob, pd, (t, x, y, ah, bh, ch, dh) = _cov_problem(pt.n, m1, m2, p1, p2, discrete, zero)
+    pd.set(pt, gamma_fixed, bound)
     status, it = _solve(prob, solver, "controller LMI (change of variables)")
     tv = float(t.value)
     if not tv > 0:
