@@ -325,3 +325,22 @@ def test_compiled_lmis_are_not_shared_between_threads() -> None:
     with ThreadPoolExecutor(2) as pool:
         together = list(pool.map(level, pts * 3))
     np.testing.assert_array_equal(together, alone * 3)
+
+
+def test_time_budget_ends_the_sdps() -> None:
+    """Past the deadline no SDP starts (the budget binds inside a strategy, not only
+    between strategies): every LMI attempt fails naming the time budget, and the
+    SolverError carries those attempts."""
+    import time
+
+    from spatial_hinf.synthesis import lmi
+
+    P, nm, nc, _ = _plant(4, False, d22=False)
+    with lmi.sdp_deadline(time.perf_counter()):
+        with pytest.raises(SolverError, match="time budget"):
+            lmi.lmi_continuous(partition(P, nm, nc))
+        with pytest.raises(SolverError) as info:
+            hinfsyn(P, nm, nc, method="lmi")
+    assert info.value.attempts
+    assert all("time budget" in a.message for a in info.value.attempts)
+    assert hinfsyn(P, nm, nc, method="lmi").gamma > 0.0  # the deadline ended with the block

@@ -1,7 +1,7 @@
 """Bounded-real-lemma LMI synthesis in cvxpy (Gahinet & Apkarian 1994; Scherer et al. 1997).
 
 General plants are posed in continuous time: discrete plants are mapped there by the
-exact bilinear map (:func:`~spatial_hinf.synthesis._common.bilinear_d2c`), which preserves
+exact bilinear map (:func:`~spatial_hinf.lti.bilinear_d2c`), which preserves
 stability and the H-infinity norm and is far better conditioned than the discrete
 formulas for a 10 kHz model whose poles crowd near ``z = 1`` (docs "How hinfsyn works").
 
@@ -53,9 +53,12 @@ Sec. 16.7 (disturbance feedforward).
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import functools
 import threading
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -69,7 +72,8 @@ from .certificate import disturbance_feedforward
 from .norms import hinf_norm
 from .reductions import balanced_pair
 
-__all__ = ["STATUS_MAP", "lmi_continuous", "lmi_df_discrete", "LmiOutcome", "check_solver"]
+__all__ = ["STATUS_MAP", "lmi_continuous", "lmi_df_discrete", "LmiOutcome", "check_solver",
+           "sdp_deadline"]
 
 #: cvxpy status -> (our status, usable). The one place where solver statuses are mapped;
 #: ``optimal_inaccurate`` stays ``optimal_inaccurate`` (usable, but never reported optimal).
@@ -166,17 +170,41 @@ def _sym(e: Any) -> Any:
 CLARABEL_SETTINGS: dict[str, float] = {"static_regularization_constant": 1e-11}
 
 
+#: ``time.perf_counter()`` value after which no SDP is started, and at which Clarabel
+#: stops a running one (its ``time_limit``); set per :func:`hinfsyn` call by
+#: :func:`sdp_deadline`, so that a strategy with many SDPs still keeps the time budget.
+_DEADLINE: contextvars.ContextVar[float] = contextvars.ContextVar("sdp_deadline",
+                                                                  default=float("inf"))
+
+
+@contextlib.contextmanager
+def sdp_deadline(t: float) -> Iterator[None]:
+    """Within the block, SDPs end at ``time.perf_counter() == t`` (:data:`_DEADLINE`)."""
+    token = _DEADLINE.set(min(t, _DEADLINE.get()))
+    try:
+        yield
+    finally:
+        _DEADLINE.reset(token)
+
+
 def _solve(prob: cp.Problem, solver: str, stage: str) -> tuple[str, int]:
     """Solve with the settings of :data:`CLARABEL_SETTINGS`, then the defaults.
 
     The next settings are tried until one answer is ``optimal``. If a later attempt
     raises or gives an unusable status after a usable (``optimal_inaccurate``) one, the
-    usable one's variable values are restored (rather than solved for again).
+    usable one's variable values are restored (rather than solved for again). Past the
+    deadline of :func:`sdp_deadline` no attempt starts (``SolverError``, or the usable
+    answer).
     """
     attempts = [CLARABEL_SETTINGS, {}] if solver == "CLARABEL" else [{}]
     usable = None  # (status, iterations, values) of the first usable, not optimal, answer
     status, ok, error, it = "", False, None, 0
     for opts in attempts:
+        left = _DEADLINE.get() - time.perf_counter()
+        if left <= 0.0:
+            break
+        if solver == "CLARABEL" and np.isfinite(left):
+            opts = {**opts, "time_limit": left}
         try:
             prob.solve(solver=solver, **opts)
         except cp.error.SolverError as exc:
@@ -194,6 +222,8 @@ def _solve(prob: cp.Problem, solver: str, stage: str) -> tuple[str, int]:
         ok = True
         for v, val in values:
             v.value = val
+    if not ok and time.perf_counter() >= _DEADLINE.get():
+        raise SolverError(f"{stage}: the time budget (SynthesisOptions.time_budget) is spent")
     if not ok and not status:
         raise SolverError(
             f"{stage}: cvxpy solver {solver} failed ({error}); try solver='SCS' or "

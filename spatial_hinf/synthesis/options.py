@@ -60,7 +60,10 @@ class SynthesisOptions:
     max_attempts : int
         Bound on the strategies tried per call.
     time_budget : float
-        Seconds after which no further strategy is started (a running one finishes).
+        Seconds after which no further strategy and no further SDP is started; Clarabel
+        stops a running SDP then (its ``time_limit``), and a strategy keeps the best
+        controller it verified before. A Riccati search finishes its level (each takes
+        milliseconds).
     psd_rtol : float
         A computed Riccati solution counts as positive semidefinite when its smallest
         eigenvalue is above ``-psd_rtol`` times its scale (the larger of its norm and the

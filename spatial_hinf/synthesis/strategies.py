@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import InfeasibleError, SolverError
 from ..lti import Partition, bilinear_scale, make_ss, partition
 from .certificate import certify, disturbance_feedforward
-from .lmi import lmi_continuous, lmi_df_discrete
+from .lmi import lmi_continuous, lmi_df_discrete, sdp_deadline
 from .options import SynthesisOptions
 from .reductions import (
     Balance,
@@ -255,6 +255,10 @@ def _lmi_in(coordinates: str, one_matrix: bool, bound: bool = True) -> Callable[
     :func:`_lmi_answer`)."""
 
     def solve(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict) -> tuple:
+        with sdp_deadline(memo["deadline"]):
+            return _lmi_row(pt, opts, tol, memo)
+
+    def _lmi_row(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict) -> tuple:
         chain = Chain()
         pre = _memo_predesign(pt, opts, memo)
         g0 = 1.0
@@ -485,7 +489,8 @@ def run_table(P: Any, nmeas: int, ncon: int, opts: SynthesisOptions):
     lower: float | None = None
     tol = opts.gamma_tol
     domains: dict[str, Any] = {}
-    memo: dict[Any, Any] = {}  # per-call results shared by rows (the LMI pre-design)
+    # per-call data shared by rows: the LMI pre-design, the SDPs' deadline
+    memo: dict[Any, Any] = {"deadline": t0 + opts.time_budget}
     settled = False
     domains["native"] = _domain_chain(pt, "native")
     memo["native"] = domains["native"][1]
