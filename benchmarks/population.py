@@ -543,11 +543,12 @@ def _gamma_tol(text: str) -> float | None:
 
 
 def parse_seeds(text: str) -> range:
-    """``"a:b"`` -> ``range(a, b)``; ``""`` -> no seeds."""
+    """``"a:b"`` -> ``range(a, b)``, ``"a:b:c"`` -> ``range(a, b, c)`` (``"1:600:2"``: the
+    discrete plants), ``"a"`` -> ``range(a, a + 1)``; ``""`` -> no seeds."""
     if not text:
         return range(0)
-    a, _, b = text.partition(":")
-    return range(int(a), int(b)) if b else range(int(a), int(a) + 1)
+    parts = [int(x) for x in text.split(":")]
+    return range(parts[0], parts[0] + 1) if len(parts) == 1 else range(*parts)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -555,7 +556,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--src", type=Path, action="append", default=None,
                     help="checkout whose spatial_hinf to measure (repeatable)")
-    ap.add_argument("--seeds", default="0:600", help="seed range a:b (default 0:600)")
+    ap.add_argument("--seeds", default="0:600", help="seed range a:b or a:b:step (default 0:600)")
     ap.add_argument("--no-seeds", action="store_const", const="", dest="seeds",
                     help="no random plants (the problem classes only)")
     ap.add_argument("--classes", action=argparse.BooleanOptionalAction, default=True,

@@ -296,14 +296,14 @@ def test_flexible_riccati(flexible) -> None:
         "met on the wafer-stage tracking plant (tests/test_synthesis_feedforward_plant.py)")),
 ])
 def test_flexible_lmi(weight) -> None:
-    """General (non-DF) 25/27-state 10 kHz plant: status optimal, agreement with Riccati
-    (measured low-pass: 1.8795329 vs 1.8795331, but 30-80 s: Clarabel's cone-space KKT on
-    50 x 50 PSD blocks; not the < 5 s of the DF path)."""
+    """General (non-DF) 25/27-state 10 kHz plant: the SDPs of the answering strategy solved
+    to status optimal, the answer within 1e-4 of Riccati's (measured low-pass: 1.8795329
+    both, about 20 s: Clarabel on 50 x 50 PSD blocks, not the < 5 s of the DF path)."""
     P, nm, nc = flexible_preview_plant(weight)
     rr = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
     r = hinfsyn(P, nm, nc, method="lmi", gamma_tol=1e-5)
     _check_result(r, P, nm, nc)
-    assert r.status == "optimal"
+    assert [a.status for a in r.attempts if a.strategy == r.strategy][-1] == "optimal"
     assert r.gamma == pytest.approx(rr.gamma, rel=1e-4)
 
 

@@ -391,6 +391,10 @@ def _lmi_domain(which: str) -> Callable[[Partition, SynthesisOptions], bool]:
 #: The strategies, in the order they are tried (``hinfsyn`` runs the rows of its method).
 #: Per domain, the rows cheapest per certified answer come first (the continuous-time LMIs
 #: of a discrete plant's bilinear image have blocks half the size of the discrete ones).
+#: Within a domain the closed-loop Gramian coordinates of the pre-design come first: they
+#: make ``R`` and ``S`` near the optimum equal and diagonal whatever the plant's own
+#: realisation, where the plant's diagonal balancing equalises only the row and column
+#: norms of its matrices.
 #: A second set of coordinates in the same domain is tried only for regular plants: there
 #: the optimum is attained, so another conditioning of the same SDP can still move the
 #: answer; for a singular plant (R, S) grow without bound towards the infimum in any
@@ -418,8 +422,12 @@ STRATEGIES: tuple[Strategy, ...] = (
              "disturbance-feedforward plant, the other coordinates"),
     Strategy("lmi-df-bilinear", "lmi", "bilinear", _df, _lmi_in("gramian", True),
              "discrete disturbance-feedforward plant, the one-matrix LMI in continuous time"),
-    Strategy("lmi-bilinear-balanced", "lmi", "bilinear", _lmi_domain("continuous"),
-             _lmi_in("balanced", False), "discrete plant, LMIs in continuous time"),
+    Strategy("lmi-bilinear", "lmi", "bilinear", _lmi_domain("continuous"),
+             _lmi_in("gramian", False), "discrete plant, LMIs in continuous time"),
+    Strategy("lmi-bilinear-balanced", "lmi", "bilinear",
+             lambda pt, o: _regular(pt, o) and _lmi_domain("continuous")(pt, o),
+             _lmi_in("balanced", False),
+             "discrete plant with a regular bilinear image, the other coordinates"),
     Strategy("lmi-discrete", "lmi", "native",
              lambda pt, o: pt.discrete and _lmi_domain("discrete")(pt, o),
              _lmi_in("gramian", False), "discrete plant, LMIs in discrete time"),
