@@ -287,13 +287,13 @@ def test_flexible_riccati(flexible) -> None:
     _check_result(r, P, nm, nc)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("weight", [
     "lowpass",
-    pytest.param("1e6", marks=pytest.mark.xfail(
-        strict=False, reason="measured: Clarabel fails in the elimination LMI on this non-DF "
-        "stand-in plant (y strictly proper) with the 1e6 weight; the issue's criterion 5 is "
-        "met on the wafer-stage tracking plant (tests/test_synthesis_feedforward_plant.py)")),
+    pytest.param("1e6", marks=[pytest.mark.slow, pytest.mark.xfail(
+        strict=False, reason="measured: Clarabel fails in every row's elimination LMI on "
+        "this non-DF stand-in plant (y strictly proper) with the 1e6 weight, as before the "
+        "engine's redesign (58d63fb); the wafer-stage tracking plant with that weight is "
+        "solved (tests/test_synthesis_feedforward_plant.py)")]),
 ])
 def test_flexible_lmi(weight) -> None:
     """General (non-DF) 25/27-state 10 kHz plant: the SDPs of the answering strategy solved
