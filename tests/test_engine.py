@@ -344,3 +344,23 @@ def test_time_budget_ends_the_sdps() -> None:
     assert info.value.attempts
     assert all("time budget" in a.message for a in info.value.attempts)
     assert hinfsyn(P, nm, nc, method="lmi").gamma > 0.0  # the deadline ended with the block
+
+
+def test_certificate_falls_back_to_the_next_verified_controller() -> None:
+    """A candidate whose answer the certificate rejects is not lost when the solver
+    verified other controllers: the lowest one that passes is kept, and the attempt's
+    message says how many were rejected before it."""
+    from spatial_hinf.lti import ss_data
+    from spatial_hinf.synthesis.strategies import Candidate, _certify_first
+
+    P, nm, nc, _ = _plant(2, False)
+    r = hinfsyn(P, nm, nc, method="riccati")
+    k = ss_data(r.K)
+    cand = Candidate(k, 0.9 * r.gamma, None, None, "optimal", 1, (),
+                     others=((k, r.gamma * (1 + 1e-9)),))
+    _, _, cert, claimed, why = _certify_first(P, nm, nc, cand, SynthesisOptions())
+    assert cert.ok and claimed == r.gamma * (1 + 1e-9)
+    assert cert.norm == pytest.approx(r.gamma, rel=1e-9)
+    assert why.startswith("1 lower controller(s) rejected")
+    alone = Candidate(k, 0.9 * r.gamma, None, None, "optimal", 1, ())
+    assert not _certify_first(P, nm, nc, alone, SynthesisOptions())[2].ok

@@ -119,6 +119,9 @@ class LmiOutcome:
     iterations: int
     residual: float  # min eigenvalue margin of the controller BRL (>0 is strictly feasible)
     norm: float  # closed-loop norm of this controller on the plant it was designed for
+    #: the other controllers the synthesis verified, ``(ak, bk, ck, dk, norm)`` by
+    #: increasing norm (:func:`_verified`)
+    others: tuple = ()
 
 
 def _null(m: np.ndarray) -> np.ndarray:
@@ -153,10 +156,21 @@ def _closed_norm(pt: Partition, ak, bk, ck, dk) -> float:
     return float(hinf_norm(make_ss(acl, bcl, ccl, dcl, pt.dt if disc else 0)))
 
 
+#: Within :func:`lmi_continuous`, the list every verified controller is added to.
+_VERIFIED: contextvars.ContextVar[list | None] = contextvars.ContextVar("verified",
+                                                                        default=None)
+
+
 def _verified(pt: Partition, out: tuple, level: float) -> float | None:
-    """Closed-loop norm of a reconstructed controller ``out[:4]`` if it achieves ``level``."""
+    """Closed-loop norm of a reconstructed controller ``out[:4]`` if it achieves ``level``
+    (recorded in :data:`_VERIFIED`)."""
     nrm = _closed_norm(pt, *out[:4])
-    return nrm if nrm <= level * (1.0 + 1e-6) else None
+    if not nrm <= level * (1.0 + 1e-6):
+        return None
+    seen = _VERIFIED.get()
+    if seen is not None:
+        seen.append((*out[:4], nrm))
+    return nrm
 
 
 def _sym(e: Any) -> Any:
@@ -1095,6 +1109,25 @@ def lmi_continuous(
         di = disturbance_feedforward(pt)
         if di is not None and structure == "auto":
             return _lmi_df(pt, di, solver, gamma_tol, eps)
+    seen: list = []
+    token = _VERIFIED.set(seen)
+    try:
+        out, (su, sy, zs) = _elimination_synthesis(pt, solver, gamma_tol, eps, discrete,
+                                                   max_rebalance)
+    finally:
+        _VERIFIED.reset(token)
+    # every verified controller, in the outcome's units: where the map back to the
+    # caller's plant is exact only in exact arithmetic (a high-gain controller of a Tustin
+    # image), the certificate there can still accept one the best does not pass
+    others = sorted(((a, b * sy[None, :], su[:, None] * c, su[:, None] * d * sy[None, :],
+                      nrm * zs) for a, b, c, d, nrm in seen), key=lambda e: e[4])
+    return replace(out, others=tuple(e for e in others if e[4] > out.norm))
+
+
+def _elimination_synthesis(pt: Partition, solver: str, gamma_tol: float, eps: float,
+                           discrete: bool, max_rebalance: int) -> tuple[LmiOutcome, tuple]:
+    """Steps 1-2 of the module docstring (:func:`lmi_continuous`): the outcome and the
+    ``u``, ``y`` scalings and ``z`` divisor of :func:`_scaled_elimination` it undid."""
     su, sy, zs, first, it1 = _scaled_elimination(pt, solver, eps, discrete)
     sets, it_b = _balanced_sets(first, solver, eps, discrete, max_rebalance, gamma_tol)
     it1 += it_b
@@ -1125,4 +1158,4 @@ def lmi_continuous(
     statuses = [st1, st2, st3]
     status = "optimal" if all(x == "optimal" for x in statuses) else "optimal_inaccurate"
     return LmiOutcome(ak, bk, ck, dk, gk * zs, gopt * zs, status, it1 + it2 + it3, resid,
-                      nrm * zs)
+                      nrm * zs), (su, sy, zs)

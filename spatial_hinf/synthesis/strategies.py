@@ -66,6 +66,8 @@ class Candidate:
     status: str
     levels: int
     reductions: tuple[str, ...]
+    #: the solver's other verified controllers, ``(k, claimed)`` by increasing claim
+    others: tuple = ()
 
 
 # ----------------------------------------------------------------- riccati searches
@@ -182,7 +184,7 @@ def _riccati_regular(pt: Partition, opts: SynthesisOptions, tol: float, memo: di
         raise SolverError("no level certified" + _last(res))
     done = res.lower is not None and res.norm <= res.lower * (1.0 + tol)
     return (res.controller, res.norm, res.lower, res.lower,
-            "converged" if done else "bracket-open", res.levels, names)
+            "converged" if done else "bracket-open", res.levels, names, ())
 
 
 def _riccati_image(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict):
@@ -190,8 +192,8 @@ def _riccati_image(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict
     regular (``D12 = P12(tw)``) but keeps ``P12``'s zero at ``s = infinity``, now at
     ``z = -1`` on the unit circle, outside the assumptions of the discrete theorem: its
     certified controllers are valid, its rejections bound nothing."""
-    k, norm, _, _, _, levels, names = _riccati_regular(pt, opts, tol, memo)
-    return k, norm, None, None, "feasible", levels, names
+    k, norm, _, _, _, levels, names, _ = _riccati_regular(pt, opts, tol, memo)
+    return k, norm, None, None, "feasible", levels, names, ()
 
 
 def _riccati_regularised(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict):
@@ -209,7 +211,7 @@ def _riccati_regularised(pt: Partition, opts: SynthesisOptions, tol: float, memo
             best = res
     if best is None:
         raise SolverError("no regularised level certified")
-    return best.controller, best.norm, None, None, "feasible", levels, names
+    return best.controller, best.norm, None, None, "feasible", levels, names, ()
 
 
 def _last(res: Any) -> str:
@@ -321,7 +323,9 @@ def _lmi_answer(pt: Partition, chain: Chain, out: Any, opts: SynthesisOptions,
         # for the norm as the certificate recomputes it (to ACHIEVED_RTOL)
         levels.append(out.norm * f * (1.0 + ACHIEVED_RTOL) / (1.0 + opts.gamma_tol))
         low = largest_rejected(pt, levels, opts)
-    return k, out.gamma * f, low, out.gamma_opt * f, out.status, out.iterations, chain.names
+    others = tuple((chain.invert(o[:4]), o[4] * f) for o in out.others)
+    return (k, out.gamma * f, low, out.gamma_opt * f, out.status, out.iterations, chain.names,
+            others)
 
 
 #: Level, relative to the plant's size (:func:`_start_level`), below which a certified
@@ -487,6 +491,26 @@ def _settled(cand: Candidate, norm: float, tol: float) -> bool:
     return bool(opt is not None and norm <= opt * (1.0 + tol) and opt <= norm * (1.0 + tol))
 
 
+def _certify_first(P: Any, nmeas: int, ncon: int, cand: Candidate, opts: SynthesisOptions):
+    """The candidate's answer certified on ``P``; if it fails, its other verified
+    controllers by increasing claim until one passes. The chains are exact in exact
+    arithmetic, but mapping a high-gain controller back (the Tustin image's, whose pole
+    near ``z = -1`` becomes one near ``s = infinity``) can round its response by more than
+    the certificate's slack; a controller of a slightly higher level has less gain.
+    Returns ``(K, closed loop, certificate, claim, message)`` of the accepted one, else of
+    the answer."""
+    first = None
+    for i, (k, claimed) in enumerate(((cand.k, cand.claimed), *cand.others)):
+        K, cl, cert = certify(P, make_ss(*k, P.dt), nmeas, ncon, claimed,
+                              opts.certificate_tol, opts.max_pole_ratio)
+        if first is None:
+            first = (K, cl, cert, claimed, cert.describe())
+        if cert.ok:
+            why = "" if i == 0 else f"{i} lower controller(s) rejected, first: {first[4]}"
+            return K, cl, cert, claimed, why
+    return first
+
+
 def run_table(P: Any, nmeas: int, ncon: int, opts: SynthesisOptions):
     """Run the applicable strategies; ``(best, lower, attempts)`` with ``best`` as
     ``(K, closed_loop, certificate, Candidate, strategy name)`` or ``None``."""
@@ -519,24 +543,22 @@ def run_table(P: Any, nmeas: int, ncon: int, opts: SynthesisOptions):
             if dom is None or not s.applies(dom[1], opts):
                 continue
             chain, work = dom
-            k, claimed, low, opt, status, levels, names = s.solve(work, opts, tol, memo)
-            k = chain.invert(k)
+            k, claimed, low, opt, status, levels, names, others = s.solve(work, opts, tol, memo)
             f = chain.level_factor
-            cand = Candidate(k, claimed * f, None if low is None else low * f,
+            cand = Candidate(chain.invert(k), claimed * f, None if low is None else low * f,
                              None if opt is None else opt * f, status, levels,
-                             chain.names + names)
+                             chain.names + names,
+                             tuple((chain.invert(ko), c * f) for ko, c in others))
         except (SolverError, InfeasibleError, np.linalg.LinAlgError, ValueError) as exc:
             attempts.append(Attempt(s.name, (s.domain,), None, None, None, type(exc).__name__,
                                     str(exc), 0, time.perf_counter() - t1))
             log.debug("%s: %s: %s", s.name, type(exc).__name__, exc)
             continue
-        K, cl, cert = certify(P, make_ss(*cand.k, P.dt), nmeas, ncon, cand.claimed,
-                              opts.certificate_tol, opts.max_pole_ratio)
+        K, cl, cert, claimed, why = _certify_first(P, nmeas, ncon, cand, opts)
         ok = cert.ok
         low = cand.lower if cand.lower is not None and cand.lower <= cert.norm else None
-        attempts.append(Attempt(s.name, cand.reductions, cand.claimed,
-                                cert.norm if ok else None, low, cand.status,
-                                "" if ok else cert.describe(), cand.levels,
+        attempts.append(Attempt(s.name, cand.reductions, claimed,
+                                cert.norm if ok else None, low, cand.status, why, cand.levels,
                                 time.perf_counter() - t1))
         log.debug("%s: claimed %.8g, %s", s.name, cand.claimed, cert.describe())
         settled = ok and _settled(cand, cert.norm, tol)
