@@ -402,7 +402,9 @@ def _lmi_domain(which: str) -> Callable[[Partition, SynthesisOptions], bool]:
 #: A second set of coordinates in the same domain is tried only for regular plants: there
 #: the optimum is attained, so another conditioning of the same SDP can still move the
 #: answer; for a singular plant (R, S) grow without bound towards the infimum in any
-#: coordinates, and the other domain's row is the one that sees a different problem.
+#: coordinates, and the other domain's row is the one that sees a different problem. (The
+#: bilinear image of a discrete plant that is singular in discrete time is regular unless
+#: ``P12``, ``P21`` vanish at ``z = -1``; both of its rows run.)
 STRATEGIES: tuple[Strategy, ...] = (
     Strategy("riccati-discrete", "riccati", "native", lambda pt, o: pt.discrete and _regular(pt, o),
              _riccati_regular, "discrete plant, D12/D21 of full rank"),
@@ -428,10 +430,8 @@ STRATEGIES: tuple[Strategy, ...] = (
              "discrete disturbance-feedforward plant, the one-matrix LMI in continuous time"),
     Strategy("lmi-bilinear", "lmi", "bilinear", _lmi_domain("continuous"),
              _lmi_in("gramian", False), "discrete plant, LMIs in continuous time"),
-    Strategy("lmi-bilinear-balanced", "lmi", "bilinear",
-             lambda pt, o: _regular(pt, o) and _lmi_domain("continuous")(pt, o),
-             _lmi_in("balanced", False),
-             "discrete plant with a regular bilinear image, the other coordinates"),
+    Strategy("lmi-bilinear-balanced", "lmi", "bilinear", _lmi_domain("continuous"),
+             _lmi_in("balanced", False), "discrete plant, continuous time, the other coordinates"),
     Strategy("lmi-discrete", "lmi", "native",
              lambda pt, o: pt.discrete and _lmi_domain("discrete")(pt, o),
              _lmi_in("gramian", False), "discrete plant, LMIs in discrete time"),
