@@ -159,7 +159,16 @@ def _hinf_continuous(a, b, c, d, rtol: float, sig: Any = None,
     dnorm = float(np.linalg.norm(d, 2)) if d.size else 0.0
     if n == 0 or b.size == 0 or c.size == 0:
         return dnorm, np.inf
-    # Initial lower bound: DC, infinity, and the pole frequencies (BS90 Sec. 3).
+    best, wbest = _initial_peak(a, b, c, d, sig, dnorm, ripple)
+    if best == 0.0:
+        return 0.0, 0.0
+    return _level_iteration(a, b, c, d, sig, rtol, best, wbest)
+
+
+def _initial_peak(a, b, c, d, sig: Any, dnorm: float,
+                  ripple: tuple[Any, int] | None) -> tuple[float, float]:
+    """Initial lower bound ``(value, frequency)`` of the peak: DC, infinity (``dnorm``) and
+    the pole frequencies (BS90 Sec. 3), the shift register's ripple, a grid's peaks."""
     poles = eigvals(a)
     cand = [0.0]
     cand += list(np.abs(poles.imag[poles.imag > 0]))
@@ -187,8 +196,13 @@ def _hinf_continuous(a, b, c, d, rtol: float, sig: Any = None,
                                   method="bounded", options={"xatol": 1e-10 * w})
             if -res.fun > best:
                 best, wbest = float(-res.fun), float(res.x)
-    if best == 0.0:
-        return 0.0, 0.0
+    return best, wbest
+
+
+def _level_iteration(a, b, c, d, sig: Any, rtol: float, best: float,
+                     wbest: float) -> tuple[float, float]:
+    """The level-set iteration of BS90 from the lower bound ``best`` (at ``wbest``), then a
+    local polish of the peak; ``(norm, peak frequency)``."""
     for _ in range(_MAX_ITER):
         gamma = (1.0 + 2.0 * rtol) * best
         w = _imag_axis_freqs(a, b, c, d, gamma)
