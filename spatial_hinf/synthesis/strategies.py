@@ -323,9 +323,22 @@ def _lmi_answer(pt: Partition, chain: Chain, out: Any, opts: SynthesisOptions,
         # for the norm as the certificate recomputes it (to ACHIEVED_RTOL)
         levels.append(out.norm * f * (1.0 + ACHIEVED_RTOL) / (1.0 + opts.gamma_tol))
         low = largest_rejected(pt, levels, opts)
-    others = tuple((chain.invert(o[:4]), o[4] * f) for o in out.others)
+    others = _invert_all(chain, tuple((o[:4], o[4]) for o in out.others))
     return (k, out.gamma * f, low, out.gamma_opt * f, out.status, out.iterations, chain.names,
             others)
+
+
+def _invert_all(chain: Chain, others: tuple) -> tuple:
+    """``(k, claimed)`` pairs mapped back through ``chain`` (claims in its units); a
+    controller the chain cannot map back (a pole at ``z = -1`` of a Tustin image) is
+    dropped."""
+    out = []
+    for k, claimed in others:
+        try:
+            out.append((chain.invert(k), claimed * chain.level_factor))
+        except (SolverError, np.linalg.LinAlgError, ValueError):
+            continue
+    return tuple(out)
 
 
 #: Level, relative to the plant's size (:func:`_start_level`), below which a certified
@@ -547,8 +560,7 @@ def run_table(P: Any, nmeas: int, ncon: int, opts: SynthesisOptions):
             f = chain.level_factor
             cand = Candidate(chain.invert(k), claimed * f, None if low is None else low * f,
                              None if opt is None else opt * f, status, levels,
-                             chain.names + names,
-                             tuple((chain.invert(ko), c * f) for ko, c in others))
+                             chain.names + names, _invert_all(chain, others))
         except (SolverError, InfeasibleError, np.linalg.LinAlgError, ValueError) as exc:
             attempts.append(Attempt(s.name, (s.domain,), None, None, None, type(exc).__name__,
                                     str(exc), 0, time.perf_counter() - t1))
