@@ -57,7 +57,8 @@ Controller = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 @dataclass(frozen=True)
 class Candidate:
-    """A solver's answer in the coordinates of the original plant."""
+    """A solver's answer, in the coordinates of the plant it was solved for
+    (:meth:`back` maps it through the chain that led there)."""
 
     k: Controller
     claimed: float
@@ -68,6 +69,22 @@ class Candidate:
     reductions: tuple[str, ...]
     #: the solver's other verified controllers, ``(k, claimed)`` by increasing claim
     others: tuple = ()
+
+    def back(self, chain: Chain) -> Candidate:
+        """The answer before ``chain``: controllers inverted, levels times its factor, its
+        reductions first. Another controller the chain cannot map back (a pole at
+        ``z = -1`` of a Tustin image) is dropped."""
+        f = chain.level_factor
+        others = []
+        for k, claimed in self.others:
+            try:
+                others.append((chain.invert(k), claimed * f))
+            except (SolverError, np.linalg.LinAlgError, ValueError):
+                continue
+        return Candidate(chain.invert(self.k), self.claimed * f,
+                         None if self.lower is None else self.lower * f,
+                         None if self.optimum is None else self.optimum * f, self.status,
+                         self.levels, chain.names + self.reductions, tuple(others))
 
 
 # ----------------------------------------------------------------- riccati searches
@@ -183,8 +200,8 @@ def _riccati_regular(pt: Partition, opts: SynthesisOptions, tol: float, memo: di
     if res is None:
         raise SolverError("no level certified" + _last(res))
     done = res.lower is not None and res.norm <= res.lower * (1.0 + tol)
-    return (res.controller, res.norm, res.lower, res.lower,
-            "converged" if done else "bracket-open", res.levels, names, ())
+    return Candidate(res.controller, res.norm, res.lower, res.lower,
+                     "converged" if done else "bracket-open", res.levels, names)
 
 
 def _riccati_image(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict):
@@ -192,8 +209,8 @@ def _riccati_image(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict
     regular (``D12 = P12(tw)``) but keeps ``P12``'s zero at ``s = infinity``, now at
     ``z = -1`` on the unit circle, outside the assumptions of the discrete theorem: its
     certified controllers are valid, its rejections bound nothing."""
-    k, norm, _, _, _, levels, names, _ = _riccati_regular(pt, opts, tol, memo)
-    return k, norm, None, None, "feasible", levels, names, ()
+    return replace(_riccati_regular(pt, opts, tol, memo), lower=None, optimum=None,
+                   status="feasible")
 
 
 def _riccati_regularised(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict):
@@ -211,7 +228,7 @@ def _riccati_regularised(pt: Partition, opts: SynthesisOptions, tol: float, memo
             best = res
     if best is None:
         raise SolverError("no regularised level certified")
-    return best.controller, best.norm, None, None, "feasible", levels, names, ()
+    return Candidate(best.controller, best.norm, None, None, "feasible", levels, names)
 
 
 def _last(res: Any) -> str:
@@ -245,7 +262,7 @@ def _memo_predesign(pt: Partition, opts: SynthesisOptions, memo: dict):
     return memo[("predesign", id(pt))]
 
 
-def _lmi_in(coordinates: str, one_matrix: bool, bound: bool = True) -> Callable[..., tuple]:
+def _lmi_in(coordinates: str, one_matrix: bool, bound: bool = True) -> Callable[..., Candidate]:
     """An LMI solve posed in ``coordinates``: ``"gramian"`` (the closed-loop Gramians of a
     coarse certified Riccati design equal and diagonal, so that the LMI's ``R`` and ``S``
     are balanced), ``"riccati"`` (the full-information Riccati solution the identity, for
@@ -256,11 +273,11 @@ def _lmi_in(coordinates: str, one_matrix: bool, bound: bool = True) -> Callable[
     (1994). ``bound=False``: the row's SDP optimum justifies no lower bound (see
     :func:`_lmi_answer`)."""
 
-    def solve(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict) -> tuple:
+    def solve(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict) -> Candidate:
         with sdp_deadline(memo["deadline"]):
             return _lmi_row(pt, opts, tol, memo)
 
-    def _lmi_row(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict) -> tuple:
+    def _lmi_row(pt: Partition, opts: SynthesisOptions, tol: float, memo: dict) -> Candidate:
         chain = Chain()
         pre = _memo_predesign(pt, opts, memo)
         g0 = 1.0
@@ -297,7 +314,7 @@ def _lmi_in(coordinates: str, one_matrix: bool, bound: bool = True) -> Callable[
 
 
 def _lmi_answer(pt: Partition, chain: Chain, out: Any, opts: SynthesisOptions,
-                bound: bool) -> tuple:
+                bound: bool) -> Candidate:
     """An LMI outcome in the units of the strategy's plant ``pt``, with the lower bound it
     justifies.
 
@@ -313,32 +330,17 @@ def _lmi_answer(pt: Partition, chain: Chain, out: Any, opts: SynthesisOptions,
     its zero at ``z = -1``, on the unit circle, where the discrete test's rejections bound
     nothing). The optimum itself is returned in every case, as the estimate
     :func:`_settled` compares with."""
-    f = chain.level_factor
-    k = chain.invert((out.ak, out.bk, out.ck, out.dk))
-    low = None
-    if bound:
-        levels = [out.gamma_opt * f * (1.0 - opts.lmi_bound_rtol * 10.0 ** j) for j in range(3)]
-        # and the level whose rejection proves the controller's norm within gamma_tol of
-        # the optimum (the optimum can lie below the norm by the reconstruction's loss),
-        # for the norm as the certificate recomputes it (to ACHIEVED_RTOL)
-        levels.append(out.norm * f * (1.0 + ACHIEVED_RTOL) / (1.0 + opts.gamma_tol))
-        low = largest_rejected(pt, levels, opts)
-    others = _invert_all(chain, tuple((o[:4], o[4]) for o in out.others))
-    return (k, out.gamma * f, low, out.gamma_opt * f, out.status, out.iterations, chain.names,
-            others)
-
-
-def _invert_all(chain: Chain, others: tuple) -> tuple:
-    """``(k, claimed)`` pairs mapped back through ``chain`` (claims in its units); a
-    controller the chain cannot map back (a pole at ``z = -1`` of a Tustin image) is
-    dropped."""
-    out = []
-    for k, claimed in others:
-        try:
-            out.append((chain.invert(k), claimed * chain.level_factor))
-        except (SolverError, np.linalg.LinAlgError, ValueError):
-            continue
-    return tuple(out)
+    cand = Candidate((out.ak, out.bk, out.ck, out.dk), out.gamma, None, out.gamma_opt,
+                     out.status, out.iterations, (), tuple((o[:4], o[4]) for o in out.others))
+    cand = cand.back(chain)
+    if not bound:
+        return cand
+    levels = [cand.optimum * (1.0 - opts.lmi_bound_rtol * 10.0 ** j) for j in range(3)]
+    # and the level whose rejection proves the controller's norm within gamma_tol of the
+    # optimum (the optimum can lie below the norm by the reconstruction's loss), for the
+    # norm as the certificate recomputes it (to ACHIEVED_RTOL)
+    levels.append(out.norm * chain.level_factor * (1.0 + ACHIEVED_RTOL) / (1.0 + opts.gamma_tol))
+    return replace(cand, lower=largest_rejected(pt, levels, opts))
 
 
 #: Level, relative to the plant's size (:func:`_start_level`), below which a certified
@@ -385,7 +387,7 @@ class Strategy:
     method: str
     domain: str
     applies: Callable[[Partition, SynthesisOptions], bool]
-    solve: Callable[[Partition, SynthesisOptions, float, dict], tuple]
+    solve: Callable[[Partition, SynthesisOptions, float, dict], Candidate]
     when: str
 
 
@@ -556,11 +558,7 @@ def run_table(P: Any, nmeas: int, ncon: int, opts: SynthesisOptions):
             if dom is None or not s.applies(dom[1], opts):
                 continue
             chain, work = dom
-            k, claimed, low, opt, status, levels, names, others = s.solve(work, opts, tol, memo)
-            f = chain.level_factor
-            cand = Candidate(chain.invert(k), claimed * f, None if low is None else low * f,
-                             None if opt is None else opt * f, status, levels,
-                             chain.names + names, _invert_all(chain, others))
+            cand = s.solve(work, opts, tol, memo).back(chain)
         except (SolverError, InfeasibleError, np.linalg.LinAlgError, ValueError) as exc:
             attempts.append(Attempt(s.name, (s.domain,), None, None, None, type(exc).__name__,
                                     str(exc), 0, time.perf_counter() - t1))
