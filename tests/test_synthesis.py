@@ -263,6 +263,19 @@ def test_regular_plant_answer_is_proven_converged(seed: int, method: str) -> Non
     assert r.gamma_lower <= other.gamma
 
 
+@pytest.mark.parametrize("seed", [54, 540])
+def test_singular_continuous_lmi_homotopy(seed: int) -> None:
+    """Continuous plants with ``D12 = 0`` (the infimum is not attained; near-optimal
+    controllers have unbounded gain): the LMI's homotopy, each step's ``X, Y`` bounded by
+    its back-off's ratio, ends at a controller that certifies on the plant and agrees with
+    Riccati within 1e-4 (measured with the earlier bound ``4e2 sigma``: 6.1e-4 and 2.0e-4
+    above; on seed 54 one step jumped to a controller of gain ~1e12, whose map back from
+    the Tustin image lost 1e-3)."""
+    P, nm, nc = random_plant(seed)
+    assert not np.any(P.D[:-nm, -nc:])
+    _both_agree(P, nm, nc)
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(reason="the LMI stops 5e-4..7e-4 above Riccati on this plant (a documented "
                    "disagreement of benchmarks/results/population_old_vs_new.txt)", strict=False)

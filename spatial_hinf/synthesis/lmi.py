@@ -20,10 +20,11 @@ General (output-feedback) plants, :func:`lmi_continuous`:
    (Scherer, Gahinet & Chilali 1997) with the controller by explicit formulas, at the
    smallest ``delta`` (from ``gamma_tol / 2``, growing geometrically) whose controller
    verifies, then towards ``g`` by a homotopy in coordinates that follow the growth of
-   ``(X, Y)``; if that misses ``gamma_tol``, also the controller LMI on the closed-loop
-   Lyapunov matrix built from centred ``(R, S)``; where a verified norm undercuts the SDP
-   optimum (which it can for unbounded ``(R, S)``), levels below that norm. The best
-   controller whose closed loop verifiably achieves its level is returned.
+   ``(X, Y)``, each step's growth bounded by its back-off's ratio; if that misses
+   ``gamma_tol``, also the controller LMI on the closed-loop Lyapunov matrix built from
+   centred ``(R, S)``; where a verified norm undercuts the SDP optimum (which it can for
+   unbounded ``(R, S)``), levels below that norm. The best controller whose closed loop
+   verifiably achieves its level is returned.
 
 Disturbance-feedforward plants (``D21`` invertible, ``A - B1 D21^{-1} C2`` stable; the
 preview feedforward plant of paper eq. (9) with ``y = w``): the output-feedback optimum
@@ -849,8 +850,12 @@ def _homotopy(pt: Partition, solver: str, gopt: float, gamma_tol: float, discret
     """From the best verified point towards ``gopt``: the change-of-variables LMI re-posed
     where the last centred ``(Y, X)`` are equal and diagonal, at a 4x (else 2x) smaller
     back-off. Where the optimum lies at infinity ``X, Y`` grow like ``1/delta``; each step
-    then sees only the growth since the previous one. Returns ``(best, last error,
-    iterations)``."""
+    then sees only the growth since the previous one, and is bounded by it: ``X, Y <=
+    fac sigma I`` for a back-off divided by ``fac`` (``sigma`` the last balanced values).
+    The maximal-margin point lies on the bound, so a looser bound lets one step jump to a
+    controller of far higher gain than its level needs, one whose closed loop (and map
+    back through the caller's reductions) loses to rounding more than the level gained.
+    Returns ``(best, last error, iterations)``."""
     cur, last, it2 = pt, None, 0
     while start is not None and best[8] > good:
         d0, xv, yv = start
@@ -859,14 +864,14 @@ def _homotopy(pt: Partition, solver: str, gopt: float, gamma_tol: float, discret
         if tt is None:
             break
         nb = similarity(cur, *tt)
-        # balanced values sqrt(eig(Y X)); the next point may grow about 4x
+        # balanced values sqrt(eig(Y X)); the next point may grow by the back-off's ratio
         sig = float(np.sqrt(np.max(np.abs(np.linalg.eigvals(yv @ xv)))))
         for fac in (4.0, 2.0):
             if d0 / fac < 0.25 * gamma_tol:
                 break
             g1 = gopt * (1.0 + d0 / fac)
             try:
-                cand, xn, yn, i3 = _verified_cov(nb, solver, g1, 4e2 * max(sig, 1.0), discrete)
+                cand, xn, yn, i3 = _verified_cov(nb, solver, g1, fac * max(sig, 1.0), discrete)
             except (SolverError, InfeasibleError) as exc:
                 last = exc
                 continue
