@@ -120,7 +120,7 @@ class LmiOutcome:
     iterations: int
     residual: float  # min eigenvalue margin of the controller BRL (>0 is strictly feasible)
     norm: float  # closed-loop norm of this controller on the plant it was designed for
-    #: the other controllers the synthesis verified, ``(ak, bk, ck, dk, norm)`` by
+    #: the other controllers the synthesis verified, ``((ak, bk, ck, dk), norm)`` by
     #: increasing norm (:func:`_verified`)
     others: tuple = ()
 
@@ -1124,9 +1124,9 @@ def lmi_continuous(
     # every verified controller, in the outcome's units: where the map back to the
     # caller's plant is exact only in exact arithmetic (a high-gain controller of a Tustin
     # image), the certificate there can still accept one the best does not pass
-    others = sorted(((a, b * sy[None, :], su[:, None] * c, su[:, None] * d * sy[None, :],
-                      nrm * zs) for a, b, c, d, nrm in seen), key=lambda e: e[4])
-    return replace(out, others=tuple(e for e in others if e[4] > out.norm))
+    others = sorted((((a, b * sy[None, :], su[:, None] * c, su[:, None] * d * sy[None, :]),
+                      nrm * zs) for a, b, c, d, nrm in seen), key=lambda e: e[1])
+    return replace(out, others=tuple(e for e in others if e[1] > out.norm))
 
 
 def _elimination_synthesis(pt: Partition, solver: str, gamma_tol: float, eps: float,

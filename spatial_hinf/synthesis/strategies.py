@@ -331,7 +331,7 @@ def _lmi_answer(pt: Partition, chain: Chain, out: Any, opts: SynthesisOptions,
     nothing). The optimum itself is returned in every case, as the estimate
     :func:`_settled` compares with."""
     cand = Candidate((out.ak, out.bk, out.ck, out.dk), out.gamma, None, out.gamma_opt,
-                     out.status, out.iterations, (), tuple((o[:4], o[4]) for o in out.others))
+                     out.status, out.iterations, (), out.others)
     cand = cand.back(chain)
     if not bound:
         return cand
