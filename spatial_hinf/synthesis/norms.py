@@ -384,18 +384,3 @@ def _balance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, .
     _, (sc, _) = sla.matrix_balance(a, permute=False, separate=True)
     return a * sc[None, :] / sc[:, None], b / sc[:, None], c * sc[None, :]
 
-
-def hinf_norm_peak(sys: control.StateSpace, *, rtol: float = 1e-9) -> tuple[float, float]:
-    """Like :func:`hinf_norm` but also return the peak frequency (rad/s, or rad/sample)."""
-    a, b, c, d = ss_data(sys)
-    disc = is_discrete(sys)
-    if a.shape[0] and spectral_bound(a, disc) >= (1.0 if disc else 0.0):
-        return np.inf, np.nan
-    a, b, c = _balance(a, b, c)
-    sig, ripple = _discrete_sigma(a, b, c, d) if disc else (None, None)
-    if disc:
-        a, b, c, d = bilinear_d2c(a, b, c, d)
-    val, w = _hinf_continuous(a, b, c, d, rtol, sig, ripple)
-    if disc:
-        w = 2.0 * np.arctan(w) if np.isfinite(w) else np.pi
-    return float(val), float(w)
