@@ -54,6 +54,7 @@ __all__ = [
     "eig_bound",
     "p11_peak",
     "plant_copy_loop",
+    "copy_error_loop",
     "similarity",
     "spectral_bound",
 ]
@@ -349,6 +350,37 @@ def plant_copy_loop(pt: Partition, af: np.ndarray, bf: np.ndarray, ak, bk, ck, d
         return None
     return (ak + bk @ pt.C2, bk @ pt.D21, pt.C1 + pt.D12 @ ck + pt.D12 @ dk @ pt.C2,
             pt.D11 + pt.D12 @ dk @ pt.D21)
+
+
+def copy_error_loop(pt: Partition, ak, bk, ck, dk) -> tuple[np.ndarray, ...]:
+    """``F_l(pt, K)`` (``D22 = 0``) of a controller with the plant's order in the
+    coordinates ``(x^, e = x - x^)``: an exact similarity of the full loop.
+
+    With ``G = B2 D_K - B_K`` the loop is::
+
+        x^' = (A_K + B_K C2) x^ + B_K C2 e + B_K D21 w
+        e'  = (A + B2 C_K - A_K + G C2) x^ + (A + G C2) e + (B1 + G D21) w
+        z   = (C1 + D12 C_K + D12 D_K C2) x^ + (C1 + D12 D_K C2) e + (D11 + D12 D_K D21) w
+
+    For a plant copy (:func:`plant_copy_loop`) the blocks that excite ``e`` vanish in
+    exact arithmetic: with the controller's matrices rounded to double precision they are
+    differences of nearly equal terms as large as the controller's gain, and ``A_K + B_K
+    C2`` cancels ``B_f C2`` within ``A_K``. So every block is formed in extended precision
+    (``numpy.longdouble``) and rounded once: the realisation is the loop of the given
+    matrices to double rounding of each block, where the full loop's ``(x, x^)``
+    realisation cancels those terms only implicitly (in its response), at a rounding error
+    of ``eps`` times the gain.
+    """
+    ext = np.longdouble
+    a, b1, b2, c1, c2, d11, d12, d21 = (np.asarray(getattr(pt, k), dtype=ext) for k in (
+        "A", "B1", "B2", "C1", "C2", "D11", "D12", "D21"))
+    ake, bke, cke, dke = (np.asarray(m, dtype=ext) for m in (ak, bk, ck, dk))
+    g = b2 @ dke - bke
+    ce = c1 + d12 @ dke @ c2
+    blocks = (np.block([[ake + bke @ c2, bke @ c2], [a + b2 @ cke - ake + g @ c2, a + g @ c2]]),
+              np.vstack([bke @ d21, b1 + g @ d21]), np.hstack([ce + d12 @ cke, ce]),
+              d11 + d12 @ dke @ d21)
+    return tuple(np.asarray(m, dtype=float) for m in blocks)
 
 
 def similarity(pt: Partition, t: np.ndarray, ti: np.ndarray) -> Partition:

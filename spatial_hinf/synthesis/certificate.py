@@ -12,6 +12,7 @@ import numpy as np
 from ..errors import InputError
 from ..lti import (
     Partition,
+    copy_error_loop,
     d22_loop_shift,
     eig_bound,
     eigvals,
@@ -57,16 +58,20 @@ def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
     """``(K, F_l(P, K), certificate)`` for a controller of the original plant ``P``.
 
     A disturbance-feedforward controller that copies the plant (to
-    :func:`~spatial_hinf.lti.plant_copy_loop`'s tolerance) is first snapped to the exact
-    copy ``A_K = A_f + B2 C_K``, ``B_K = B_f + B2 D_K``: then the copy's error states
-    ``x - x^`` are exactly uncontrollable from ``w`` (with the stable dynamics
-    ``A_f = A - B1 D21^{-1} C2``), the closed loop is block triangular, and its norm is that
-    of the ``n``-state reduction -- computed without the rounding noise the full loop's
-    realisation carries. A near-copy is not such a loop (its error states are excited), so
-    the snapped controller is returned only when it certifies; otherwise ``K`` is judged
-    on its full loop. ``snap=False`` judges a copy built exactly by the caller on the
-    reduction with its own matrices: recomputing ``A_f + B2 C_K`` in badly scaled
-    coordinates rounds at the level of a nearly exact tracking loop's norm.
+    :func:`~spatial_hinf.lti.plant_copy_loop`'s tolerance) is first snapped to the copy
+    ``A_K = A_f + B2 C_K``, ``B_K = B_f + B2 D_K``: in exact arithmetic the copy's error
+    states ``x - x^`` are then uncontrollable from ``w`` (with the stable dynamics
+    ``A_f = A - B1 D21^{-1} C2``) and the closed loop is block triangular. The snapped
+    matrices are rounded, though, and with a high-gain ``C_K`` the rounding excites the
+    error states measurably; so the norm is that of the snapped matrices' own loop in the
+    coordinates ``(x^, e)`` (:func:`~spatial_hinf.lti.copy_error_loop`), where the
+    excitation is formed in extended precision instead of cancelling, at a rounding error
+    of ``eps`` times the gain, in the full loop's response. A near-copy is not such a loop
+    (its error states are excited), so the snapped controller is returned only when it
+    certifies; otherwise ``K`` is judged on its full loop. ``snap=False`` judges a copy
+    built exactly by the caller on the ``n``-state reduction with its own matrices:
+    recomputing ``A_f + B2 C_K`` in badly scaled coordinates rounds at the level of a
+    nearly exact tracking loop's norm.
     """
     pt = partition(P, nmeas, ncon)
     if np.any(pt.D22) and disturbance_feedforward(pt.replace(D22=0 * pt.D22)) is not None:
@@ -89,10 +94,10 @@ def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
             return _judge(P, K, nmeas, ncon, claimed, tol, max_pole_ratio, ev, own)
         if own is not None:
             sa, sb = af + pt.B2 @ ck, bf + pt.B2 @ dk
-            red = plant_copy_loop(pt, af, bf, sa, sb, ck, dk, rtol=np.inf)
+            loop = copy_error_loop(pt, sa, sb, ck, dk)
             ks = make_ss(sa, sb, ck, dk, P.dt)
-            ev = np.concatenate([eigvals(red[0]), eigvals(af)])
-            out = _judge(P, ks, nmeas, ncon, claimed, tol, max_pole_ratio, ev, red)
+            out = _judge(P, ks, nmeas, ncon, claimed, tol, max_pole_ratio, eigvals(loop[0]),
+                         loop)
             if out[2].ok:
                 return out
     return _judge(P, K, nmeas, ncon, claimed, tol, max_pole_ratio, None, None)
