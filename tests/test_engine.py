@@ -158,6 +158,24 @@ def test_search_counts_a_norm_equal_to_its_level_as_achieved() -> None:
     assert res.lower <= opt <= res.norm <= opt * (1 + 1.1e-6)
 
 
+def test_search_discards_a_rejection_that_a_certified_norm_disproves() -> None:
+    """A level test that fails numerically above the optimum (here on [1.2, 1.3), which
+    the bisection's first level hits) is disproved as soon as a controller certifies below
+    that level: it is neither the bisection's lower end nor a lower bound, and the search
+    goes on to the optimum (before, it stopped 16 % above it, at 1.158)."""
+    opt = 1.0
+
+    def evaluate(g: float) -> LevelOutcome:
+        if g < opt or 1.2 <= g < 1.3:
+            return LevelOutcome(None, np.inf, True, "rejected")
+        return LevelOutcome(("K", g), opt + 0.5 * (g - opt), False)
+
+    res = verified_search(evaluate, 4.0, tol=1e-6, max_levels=80)
+    assert 1.2 <= max(res.rejected) < 1.3  # the false rejection was evaluated
+    assert opt <= res.norm <= opt * (1 + 1e-6)
+    assert res.lower <= opt
+
+
 def test_tighter_search_extends_the_looser_one() -> None:
     """The level sequence does not depend on tol: a tighter search never ends worse."""
     seen: dict[float, list[float]] = {}

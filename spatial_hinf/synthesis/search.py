@@ -11,7 +11,11 @@ independent norm ``<= g (1 + cert_tol)``; docs "How hinfsyn works"). So:
   semidefinite, coupling violated) is a lower bound on the optimum: ``lo``;
 * a level whose test passes but whose controller does not certify proves nothing either
   way; the bisection treats it as too low (so it keeps searching where certificates hold)
-  but it is not a lower bound.
+  but it is not a lower bound;
+* a certified norm below a level that failed proves that level feasible: its failure was
+  numerical (a test on the edge of its rounding), so it is neither a lower bound nor the
+  bisection's lower end, which is the largest failed level below the smallest certified
+  norm.
 
 Levels are bisected geometrically from a bracket that does not depend on ``gamma_tol``,
 and the next level depends only on earlier outcomes, so a smaller ``gamma_tol`` evaluates
@@ -96,7 +100,8 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
         norm is not tied to the level).
     """
     best: list[Any] = [np.inf, None]
-    lo = floor if floor > 0 else 0.0  # bisection's lower end
+    base = floor if floor > 0 else 0.0
+    failed: list[float] = []  # levels not achieved
     rejected: list[float] = [floor] if floor > 0 else []  # algebraic rejections
     reasons: list[str] = []
     count = 0
@@ -114,32 +119,33 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
             best[:] = [out.norm, out.controller]
         if out.rejected:
             rejected.append(g)
-        return bool(out.norm <= g * (1.0 + achieved_rtol))
+        achieved = bool(out.norm <= g * (1.0 + achieved_rtol))
+        if not achieved:
+            failed.append(g)
+        return achieved
+
+    def lo() -> float:
+        """The bisection's lower end: the largest failed level below the best norm."""
+        return max([f for f in failed if f < best[0]], default=base)
 
     g = float(g0)
     first_achieved = first is not None and run(float(first))
-    if first is not None and not first_achieved:
-        lo = max(lo, float(first))
     for _ in range(0 if first_achieved else MAX_BRACKET):
         if count >= max_levels or run(g):
             break
-        lo = max(lo, g)
         g *= BRACKET_FACTOR
     if best[1] is None:
         return None
-    if lo <= 0.0:
+    if lo() <= 0.0:
         g = best[0]
         for _ in range(MAX_BRACKET):
             if count >= max_levels:
                 break
             g /= BRACKET_FACTOR
             if not run(g):
-                lo = g
                 break
-    while count < max_levels and lo > 0.0 and best[0] > lo * (1.0 + tol):
-        mid = float(np.sqrt(lo * best[0]))
-        if not run(mid):
-            lo = mid
+    while count < max_levels and lo() > 0.0 and best[0] > lo() * (1.0 + tol):
+        run(float(np.sqrt(lo() * best[0])))
     below = [g for g in rejected if g <= best[0]]
     lower = max(below) if below else None
     return SearchResult(best[1], float(best[0]), lower, count, tuple(reasons),
