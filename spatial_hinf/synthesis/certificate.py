@@ -53,8 +53,8 @@ def disturbance_feedforward(pt: Partition) -> np.ndarray | None:
 
 
 def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
-            claimed: float, tol: float, max_pole_ratio: float, snap: bool = True
-            ) -> tuple[control.StateSpace, control.StateSpace, Certificate]:
+            claimed: float, tol: float, max_pole_ratio: float, snap: bool = True,
+            ideal: bool = False) -> tuple[control.StateSpace, control.StateSpace, Certificate]:
     """``(K, F_l(P, K), certificate)`` for a controller of the original plant ``P``.
 
     A disturbance-feedforward controller that copies the plant (to
@@ -71,7 +71,10 @@ def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
     certifies; otherwise ``K`` is judged on its full loop. ``snap=False`` judges a copy
     built exactly by the caller on the ``n``-state reduction with its own matrices:
     recomputing ``A_f + B2 C_K`` in badly scaled coordinates rounds at the level of a
-    nearly exact tracking loop's norm.
+    nearly exact tracking loop's norm. ``ideal=True`` judges the snapped copy on that
+    reduction too, the norm of the exact copy: what a gamma search compares its levels by
+    (the level's central controller is a copy in exact arithmetic), at the cost of an
+    ``n``-state loop instead of a ``2n``-state one.
     """
     pt = partition(P, nmeas, ncon)
     if np.any(pt.D22) and disturbance_feedforward(pt.replace(D22=0 * pt.D22)) is not None:
@@ -79,7 +82,7 @@ def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
         # disturbance-feedforward pair, K returned as the (snapped) K0 shifted back
         p0 = pt.replace(D22=np.zeros_like(pt.D22)).to_ss()
         k0 = make_ss(*d22_loop_shift(ss_data(K), -pt.D22), P.dt)
-        k0, _, cert = certify(p0, k0, nmeas, ncon, claimed, tol, max_pole_ratio, snap)
+        k0, _, cert = certify(p0, k0, nmeas, ncon, claimed, tol, max_pole_ratio, snap, ideal)
         if cert.ok:
             K = make_ss(*d22_loop_shift(ss_data(k0), pt.D22), P.dt)
             return K, lft(P, K, nmeas, ncon), cert
@@ -94,10 +97,14 @@ def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
             return _judge(P, K, nmeas, ncon, claimed, tol, max_pole_ratio, ev, own)
         if own is not None:
             sa, sb = af + pt.B2 @ ck, bf + pt.B2 @ dk
-            loop = copy_error_loop(pt, sa, sb, ck, dk)
             ks = make_ss(sa, sb, ck, dk, P.dt)
-            out = _judge(P, ks, nmeas, ncon, claimed, tol, max_pole_ratio, eigvals(loop[0]),
-                         loop)
+            if ideal:
+                loop = plant_copy_loop(pt, af, bf, sa, sb, ck, dk, rtol=np.inf)
+                ev = np.concatenate([eigvals(loop[0]), eigvals(af)])
+            else:
+                loop = copy_error_loop(pt, sa, sb, ck, dk)
+                ev = eigvals(loop[0])
+            out = _judge(P, ks, nmeas, ncon, claimed, tol, max_pole_ratio, ev, loop)
             if out[2].ok:
                 return out
     return _judge(P, K, nmeas, ncon, claimed, tol, max_pole_ratio, None, None)

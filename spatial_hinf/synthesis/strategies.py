@@ -93,13 +93,15 @@ def _certified_norm(pt: Partition, k: Controller, opts: SynthesisOptions) -> flo
 
     Any stabilising controller's norm bounds the optimum, whatever level it was built at:
     the central controllers of levels just below the optimum, where the algebraic test
-    can still pass, are often the closest to it.
+    can still pass, are often the closest to it. A plant-copy controller is compared by
+    the norm of the exact copy (:func:`certify`'s ``ideal``); the answer's own rounded
+    matrices are certified when it leaves the table (:func:`run_table`).
     """
     if not all(np.all(np.isfinite(m)) for m in k):
         return np.inf
     n_y, n_u = pt.C2.shape[0], pt.B2.shape[1]
     _, _, cert = certify(pt.to_ss(), make_ss(*k, pt.dt), n_y, n_u, np.inf,
-                         opts.certificate_tol, opts.max_pole_ratio)
+                         opts.certificate_tol, opts.max_pole_ratio, ideal=True)
     return cert.norm if cert.ok else np.inf
 
 
