@@ -221,7 +221,10 @@ def _solve(prob: cp.Problem, solver: str, stage: str) -> tuple[str, int]:
         if solver == "CLARABEL" and np.isfinite(left):
             opts = {**opts, "time_limit": left}
         try:
-            prob.solve(solver=solver, **opts)
+            # a fresh solver: cvxpy's warm start would update the compiled problem's last
+            # Clarabel solver in place, keeping the settings of that solve (its time
+            # limit, its regularisation) and the state it set up for another plant's data
+            prob.solve(solver=solver, warm_start=False, **opts)
         except cp.error.SolverError as exc:
             error, ok = exc, False
             continue
