@@ -7,6 +7,7 @@ Each reduction is exact (or says it is not): for a controller ``K~`` of the redu
 from __future__ import annotations
 
 import ast
+import sys
 from pathlib import Path
 
 import control
@@ -325,6 +326,29 @@ def test_compiled_lmis_carry_no_state_between_plants() -> None:
     fresh = answers(pts[1])
     answers(pts[0])
     np.testing.assert_array_equal(answers(pts[1]), fresh)
+
+
+def test_an_answer_does_not_depend_on_what_was_solved_before() -> None:
+    """hinfsyn gives a plant the same answer fresh and after another plant whose LMIs have
+    the same shapes (cvxpy's default warm start kept a compiled problem's last Clarabel
+    solver, and its settings, for the next plant's data: measured on this pair, LMI
+    0.6059759 fresh and 2.9852544 after the other)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from _problem_classes import CASES
+
+    from spatial_hinf.synthesis import lmi
+
+    by = {c.name: c for c in CASES}
+    first = by["mixed_sensitivity_discrete(k=2, p=0.001)"].build()
+    plant = by["mixed_sensitivity_discrete(k=2, p=1e-06)"].build()
+    gammas = []
+    for before in ((), (first,)):
+        lmi._elimination_problem.cache_clear()
+        lmi._cov_problem.cache_clear()
+        for other in before:
+            hinfsyn(*other, method="lmi")
+        gammas.append(hinfsyn(*plant, method="lmi").gamma)
+    assert gammas[1] == gammas[0]
 
 
 def test_compiled_lmis_are_not_shared_between_threads() -> None:
