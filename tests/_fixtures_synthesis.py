@@ -266,3 +266,23 @@ def wafer_tracking_plant(weight: str = "1e6", tau: int = 5):
     Wf, Wu, _ = ff._weights(None, weight == "lowpass", TS)
     P = tracking_plant(N, Lt, Lt[:, :1], W_f=Wf, W_e=ff._paper_We(9), tau=tau, W_u=Wu)
     return P, P.nmeas, P.ncon
+
+
+def peak_mp(cl) -> float:
+    """Largest ``sigma_max`` of a loop on a log grid of frequencies (``s = j w``, or
+    ``z = exp(j w Ts)`` up to the Nyquist frequency), in 60-digit arithmetic."""
+    import pytest
+
+    mp = pytest.importorskip("mpmath")
+    mp.mp.dps = 60
+    a, b, c, d = (mp.matrix(np.atleast_2d(np.asarray(x, float)).tolist())
+                  for x in (cl.A, cl.B, cl.C, cl.D))
+    ts = float(cl.dt) if cl.dt else 0.0
+    best = 0.0
+    for w in np.logspace(-10, np.log10(np.pi / ts) if ts else 4, 120):
+        x = mp.exp(mp.mpc(0, w * ts)) if ts else mp.mpc(0, w)
+        m = x * mp.eye(a.rows) - a
+        cols = [mp.lu_solve(m, b[:, j]) for j in range(b.cols)]
+        g = d + c * mp.matrix([[col[i] for col in cols] for i in range(a.rows)])
+        best = max(best, float(mp.svd_c(g, compute_uv=False)[0]))
+    return best

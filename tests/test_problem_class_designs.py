@@ -21,42 +21,20 @@ from spatial_hinf import hinf_norm, hinfsyn
 from spatial_hinf.synthesis import lft
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _fixtures_synthesis import peak_mp  # noqa: E402
 from _problem_classes import CASES  # noqa: E402
 
 REF = json.loads((Path(__file__).parent / "data" / "reference_gammas.json").read_text())
 RTOL = 1e-4
 
 #: Cases where a method is documented to miss the 1e-4 target, with the reason.
-_ROUNDED_COPY = (
-    "weight poles 5e-11 inside the unit circle, DC gain 4e12: the certificate is exact for the "
-    "reduced plant-copy loop, but the controller's copy, rounded to double precision, lets the "
-    "full loop of the returned matrices (evaluated in 60 digits) peak 5e-4 higher at DC")
-KNOWN: dict[tuple[str, str], str] = {
-    ("mixed_sensitivity_discrete(k=2, p=1e-06)", "riccati"): _ROUNDED_COPY,
-    ("mixed_sensitivity_discrete(k=2, p=1e-06)", "lmi"): _ROUNDED_COPY,
-}
+KNOWN: dict[tuple[str, str], str] = {}
 if importlib.util.find_spec("slycot") is None:
     # python-control's augw realises the plant differently without slycot, and the answer
     # depends on that realisation (with slycot the LMI gives 0.6059408)
     KNOWN[("mixed_sensitivity(k=2, p=1e-06)", "lmi")] = (
         "without slycot's minimal realisation of augw the one-matrix LMI's controller "
         "reconstruction stops 2.3e-4 above the optimum (weight poles 1e-6 from the axis)")
-
-
-def _peak_mp(cl) -> float:
-    """Largest ``sigma_max`` of a loop on a log grid of frequencies (``s = j w``, or
-    ``z = exp(j w Ts)`` up to the Nyquist frequency), in 60-digit arithmetic."""
-    mp = pytest.importorskip("mpmath")
-    mp.mp.dps = 60
-    a, b, c, d = (mp.matrix(np.atleast_2d(np.asarray(x, float)).tolist())
-                  for x in (cl.A, cl.B, cl.C, cl.D))
-    ts = float(cl.dt) if cl.dt else 0.0
-    best = 0.0
-    for w in np.logspace(-10, np.log10(np.pi / ts) if ts else 4, 120):
-        x = mp.exp(mp.mpc(0, w * ts)) if ts else mp.mpc(0, w)
-        g = d + c * mp.lu_solve(x * mp.eye(a.rows) - a, b)
-        best = max(best, float(mp.svd_c(g, compute_uv=False)[0]))
-    return best
 
 
 def _reference(case) -> float:
@@ -76,7 +54,7 @@ def test_mixed_sensitivity_matches_python_control(case, method) -> None:
         # the full loop of a plant-copy controller is stiff (copies of the weight's slow
         # poles beside the controller's fast one) and evaluates to rounding in double
         # precision: check it in 60-digit arithmetic instead
-        assert _peak_mp(cl) <= r.gamma * (1 + 1e-6)
+        assert peak_mp(cl) <= r.gamma * (1 + 1e-6)
     assert abs(r.gamma - _reference(case)) <= RTOL * _reference(case), r.report()
 
 
