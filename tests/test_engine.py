@@ -16,7 +16,7 @@ import pytest
 
 import spatial_hinf
 from spatial_hinf.errors import InputError, SolverError
-from spatial_hinf.lti import lft, make_ss, partition
+from spatial_hinf.lti import copy_error_loop, lft, make_ss, partition
 from spatial_hinf.synthesis import SynthesisOptions, hinf_norm, hinfsyn
 from spatial_hinf.synthesis.reductions import (
     Balance,
@@ -119,6 +119,26 @@ def test_results_do_not_depend_on_the_realisation() -> None:
         g1 = hinfsyn(P, nm, nc, method=method).gamma
         g2 = hinfsyn(Ps, nm, nc, method=method).gamma
         assert g2 == pytest.approx(g1, rel=2e-4)
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_copy_error_loop_is_the_full_loop(discrete) -> None:
+    """``copy_error_loop`` is an exact similarity of F_l(P, K) for any controller of the
+    plant's order: the same frequency response (here a random controller, no copy)."""
+    P, nm, nc, _ = _plant(7, discrete, d22=False)
+    pt = partition(P, nm, nc)
+    rng = np.random.default_rng(1)
+    n, m2, p2 = pt.n, pt.B2.shape[1], pt.C2.shape[0]
+    k = (0.2 * rng.standard_normal((n, n)) - (0 if discrete else 3) * np.eye(n),
+         rng.standard_normal((n, p2)), rng.standard_normal((m2, n)),
+         rng.standard_normal((m2, p2)))
+    full = lft(P, make_ss(*k, P.dt), nm, nc)
+    a, b, c, d = copy_error_loop(pt, *k)
+    for w in (0.0, 0.3, 2.0):
+        z = np.exp(1j * w * P.dt) if discrete else 1j * w
+        want = full(z)
+        got = c @ np.linalg.solve(z * np.eye(a.shape[0]) - a, b) + d
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
 
 
 def test_search_brackets_and_never_trusts_an_acceptance() -> None:
