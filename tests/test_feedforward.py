@@ -437,8 +437,9 @@ def test_global_design_all_8_actuators_riccati(ws, truth_shapes, global_design_8
     """Through ``hinfsyn``: its certificate used the full 82-state loop, whose rounding
     noise (1.2e-4, ~1e-11 ||P11|| = 5e6) exceeds the optimum 2.28e-5, so the verified
     discrete Riccati controller was refused and a regularised fallback returned 1.04e6.
-    The plant-copy controller now certifies on the exact reduced loop (measured
-    2.2826794817e-05 against the fast path's 2.2826794818e-05)."""
+    The plant-copy controller now certifies on its own loop in the coordinates (x^, e),
+    free of that rounding (measured 2.2826794817e-05 against the fast path's
+    2.2826794818e-05)."""
     from spatial_hinf import design_global_feedforward
 
     d = design_global_feedforward(ws.model(6), truth_shapes, ws.wafer, method="riccati")
