@@ -26,13 +26,26 @@ from ..lti import (
 from .norms import hinf_norm
 from .result import Certificate
 
-__all__ = ["certify", "disturbance_feedforward", "COPY_RTOL"]
+__all__ = ["certify", "disturbance_feedforward", "plant_size", "COPY_RTOL", "ROUNDING_LEVEL"]
 
 #: Relative residual below which a controller is read as a plant copy and snapped to the
 #: exact one (which is then what is certified and returned): the copy structure survives
 #: the exact reductions only up to their rounding, ``eps`` times the condition of the
 #: ``u``/``y`` changes of variables.
 COPY_RTOL = 1e-8
+
+
+#: Norm, relative to the plant's size (:func:`plant_size`), below which a recomputed loop
+#: norm is rounding noise (some thousand rounding errors of the plant's data): there it is
+#: certified whatever the claim, which is then rounding noise of another realisation.
+ROUNDING_LEVEL = 1e-12
+
+
+def plant_size(pt: Partition) -> float:
+    """The size of ``[C1 D11 D12]`` and ``[B1; D11; D21]``: the scale of a loop's norm
+    (and the first level of a search)."""
+    return max(1e-300, float(np.linalg.norm(np.hstack([pt.C1, pt.D11, pt.D12]), 2)),
+               float(np.linalg.norm(np.vstack([pt.B1, pt.D11, pt.D21]), 2)))
 
 
 def disturbance_feedforward(pt: Partition) -> np.ndarray | None:
@@ -131,6 +144,7 @@ def _judge(P, K, nmeas, ncon, claimed, tol, max_pole_ratio, ev, red):
     norm = np.inf
     if stable:
         norm = hinf_norm(cl if red is None else make_ss(*red, P.dt))
+    floor = ROUNDING_LEVEL * plant_size(partition(P, nmeas, ncon))
     cert = Certificate(float(sb), stable, float(norm), float(claimed), float(tol), None, ratio,
-                       "", max_pole_ratio)
+                       "", max_pole_ratio, floor)
     return K, cl, cert

@@ -42,6 +42,10 @@ class Certificate:
         Why no closed loop could be formed (ill-posed interconnection), else empty.
     max_pole_ratio : float
         The stiffness limit this certificate was judged with.
+    floor : float
+        A recomputed norm at most this is certified whatever the claim: the loop's norm is
+        rounding noise there (:data:`~spatial_hinf.synthesis.certificate.ROUNDING_LEVEL`
+        times the plant's size), and so is any claim.
 
     References
     ----------
@@ -58,6 +62,7 @@ class Certificate:
     pole_ratio: float | None = None
     note: str = ""
     max_pole_ratio: float = MAX_POLE_RATIO
+    floor: float = 0.0
 
     @property
     def evaluable(self) -> bool:
@@ -68,7 +73,7 @@ class Certificate:
     def ok(self) -> bool:
         """True when the closed loop is stable, evaluable and the norm bound holds."""
         return bool(self.stable and self.evaluable
-                    and self.norm <= self.gamma_claimed * (1.0 + self.tol))
+                    and self.norm <= max(self.gamma_claimed * (1.0 + self.tol), self.floor))
 
     def describe(self) -> str:
         """One line: certified, or which test failed."""

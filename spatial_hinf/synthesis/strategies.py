@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import InfeasibleError, SolverError
 from ..lti import Partition, bilinear_scale, make_ss, partition
-from .certificate import certify, disturbance_feedforward
+from .certificate import certify, disturbance_feedforward, plant_size
 from .lmi import lmi_continuous, lmi_df_discrete, sdp_deadline
 from .options import SynthesisOptions
 from .reductions import (
@@ -105,12 +105,6 @@ def _certified_norm(pt: Partition, k: Controller, opts: SynthesisOptions) -> flo
     return cert.norm if cert.ok else np.inf
 
 
-def _start_level(pt: Partition) -> float:
-    """First level of a search: the size of ``[C1 D11 D12]`` and ``[B1; D11; D21]``."""
-    return max(1e-300, float(np.linalg.norm(np.hstack([pt.C1, pt.D11, pt.D12]), 2)),
-               float(np.linalg.norm(np.vstack([pt.B1, pt.D11, pt.D21]), 2)))
-
-
 def level_test(pt: Partition, opts: SynthesisOptions, eps: float = 0.0):
     """The Riccati level test of ``pt``'s domain on its exact (``eps > 0``: regularised) chain.
 
@@ -192,7 +186,7 @@ def riccati_search(pt: Partition, opts: SynthesisOptions, tol: float, eps: float
     floor = d_bound if eps == 0.0 else 0.0
     # a regularised level's central controller is central for the regularised plant, not
     # for pt: its norm on pt is not tied to the level
-    res = verified_search(evaluate, _start_level(pt), tol=tol, max_levels=opts.max_levels,
+    res = verified_search(evaluate, plant_size(pt), tol=tol, max_levels=opts.max_levels,
                           floor=floor, achieved_rtol=ACHIEVED_RTOL if eps == 0.0 else 0.0)
     return res, chain.names
 
@@ -292,7 +286,7 @@ def _lmi_in(coordinates: str, one_matrix: bool, bound: bool = True) -> Callable[
             g0 = 1.0 if native is None else native.norm
         # an optimum at rounding level (exact cancellation) gives no z scale: the plant's
         # own size, to rounding, takes its place
-        g0 = max(g0, ZERO_LEVEL * _start_level(pt))
+        g0 = max(g0, ZERO_LEVEL * plant_size(pt))
         work = pt
         if coordinates == "gramian" and pre is not None:
             t = gramian_coordinates(pt, pre.controller)
@@ -345,8 +339,8 @@ def _lmi_answer(pt: Partition, chain: Chain, out: Any, opts: SynthesisOptions,
     return replace(cand, lower=largest_rejected(pt, levels, opts))
 
 
-#: Level, relative to the plant's size (:func:`_start_level`), below which a certified
-#: norm is zero to rounding.
+#: Level, relative to the plant's size (:func:`~.certificate.plant_size`), below which a
+#: certified norm is zero to rounding.
 ZERO_LEVEL = 1e-8
 
 
