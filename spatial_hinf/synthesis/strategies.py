@@ -497,9 +497,11 @@ def _settled(cand: Candidate, norm: float, tol: float) -> bool:
     inaccuracy of that optimum, while each costs as much again. The optimum is an estimate,
     not a bound (where the optimal ``(R, S)`` are unbounded, as for a singular plant whose
     infimum is not attained, it can lie above the infimum), so the status stays
-    "feasible" unless a bound is justified."""
+    "feasible" unless a bound is justified. An optimum the solver reports as inaccurate
+    is no such estimate: it settles nothing."""
     opt = cand.optimum
-    return bool(opt is not None and norm <= opt * (1.0 + tol) and opt <= norm * (1.0 + tol))
+    return bool(opt is not None and cand.status != "optimal_inaccurate"
+                and norm <= opt * (1.0 + tol) and opt <= norm * (1.0 + tol))
 
 
 def _certify_first(P: Any, nmeas: int, ncon: int, cand: Candidate, opts: SynthesisOptions):
