@@ -19,6 +19,7 @@ from spatial_hinf.errors import InfeasibleError, InputError, SolverError
 from spatial_hinf.synthesis import (
     STATUS_MAP,
     AssumptionReport,
+    Certificate,
     HinfResult,
     check_assumptions,
     hinf_norm,
@@ -137,6 +138,40 @@ def test_tighter_tolerance_is_never_worse() -> None:
         loose = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-3)
         tight = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-6)
         assert tight.gamma <= loose.gamma * (1 + 1e-12)
+
+
+def test_zero_optimum_is_certified_at_rounding_level() -> None:
+    """A continuous disturbance-feedforward plant whose optimum is zero (exact cancellation,
+    seed 214): the Riccati answer's own loop and the search's exact copy evaluate to two
+    different rounding noises (3.0e-14 against a claim of 7.1e-15), which the certificate
+    accepts below its rounding floor instead of raising CertificateError."""
+    from spatial_hinf.lti import partition
+    from spatial_hinf.synthesis.certificate import ROUNDING_LEVEL, plant_size
+
+    P, nm, nc = random_plant(214)
+    r = hinfsyn(P, nm, nc, method="riccati", gamma_tol=1e-5)
+    assert r.certificate.ok and r.certificate.stable
+    assert r.gamma <= ROUNDING_LEVEL * plant_size(partition(P, nm, nc))
+
+
+def test_certificate_floor_waives_only_a_rounding_level_claim() -> None:
+    """``Certificate.ok``: below the floor the claim is not compared; above it, it is."""
+    cert = Certificate(-1.0, True, 3e-14, 7e-15, 1e-4, floor=1e-12)
+    assert cert.ok
+    assert not dataclasses.replace(cert, norm=2e-12).ok
+    assert dataclasses.replace(cert, norm=2e-12, gamma_claimed=2e-12).ok
+
+
+def test_an_inaccurate_sdp_optimum_settles_nothing() -> None:
+    """The table stops early on an answer whose certified norm and SDP optimum agree, but
+    not when the SDP was solved only to ``optimal_inaccurate`` accuracy (a row that stopped
+    there 1.2 % above the optimum ended the search)."""
+    from spatial_hinf.synthesis.strategies import Candidate, _settled
+
+    k = tuple(np.zeros((1, 1)) for _ in range(4))
+    cand = Candidate(k, 1.0, None, 1.0, "optimal", 1, ())
+    assert _settled(cand, 1.0, 1e-4)
+    assert not _settled(dataclasses.replace(cand, status="optimal_inaccurate"), 1.0, 1e-4)
 
 
 def test_lmi_lower_bound_is_proved() -> None:
