@@ -35,6 +35,13 @@ if importlib.util.find_spec("slycot") is None:
     KNOWN[("mixed_sensitivity(k=2, p=1e-06)", "lmi")] = (
         "without slycot's minimal realisation of augw the one-matrix LMI's controller "
         "reconstruction stops 2.3e-4 above the optimum (weight poles 1e-6 from the axis)")
+    # and the discrete case of the same weight (poles 5e-11 inside the unit circle)
+    _NONMINIMAL = ("without slycot's minimal realisation of augw the near-optimal "
+                   "controllers' own loops lie 1.8e-3 or more above their levels (Riccati: "
+                   "CertificateError) and the LMI rows fail or stop far above the optimum "
+                   "(measured 6.17); with slycot both methods are within 1e-4")
+    KNOWN[("mixed_sensitivity_discrete(k=2, p=1e-06)", "riccati")] = _NONMINIMAL
+    KNOWN[("mixed_sensitivity_discrete(k=2, p=1e-06)", "lmi")] = _NONMINIMAL
 
 
 def _reference(case) -> float:
