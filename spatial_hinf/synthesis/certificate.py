@@ -107,7 +107,7 @@ def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
         own = plant_copy_loop(pt, af, bf, ak, bk, ck, dk, rtol=COPY_RTOL)
         if own is not None and not snap:
             ev = np.concatenate([eigvals(own[0]), eigvals(af)])
-            return _judge(P, K, nmeas, ncon, claimed, tol, max_pole_ratio, ev, own)
+            return _judge(P, pt, K, nmeas, ncon, claimed, tol, max_pole_ratio, ev, own)
         if own is not None:
             sa, sb = af + pt.B2 @ ck, bf + pt.B2 @ dk
             ks = make_ss(sa, sb, ck, dk, P.dt)
@@ -117,14 +117,15 @@ def certify(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
             else:
                 loop = copy_error_loop(pt, sa, sb, ck, dk)
                 ev = eigvals(loop[0])
-            out = _judge(P, ks, nmeas, ncon, claimed, tol, max_pole_ratio, ev, loop)
+            out = _judge(P, pt, ks, nmeas, ncon, claimed, tol, max_pole_ratio, ev, loop)
             if out[2].ok:
                 return out
-    return _judge(P, K, nmeas, ncon, claimed, tol, max_pole_ratio, None, None)
+    return _judge(P, pt, K, nmeas, ncon, claimed, tol, max_pole_ratio, None, None)
 
 
-def _judge(P, K, nmeas, ncon, claimed, tol, max_pole_ratio, ev, red):
-    """Certificate of ``K`` on its full loop, or on the exact reduction ``red``."""
+def _judge(P, pt, K, nmeas, ncon, claimed, tol, max_pole_ratio, ev, red):
+    """Certificate of ``K`` on its full loop, or on the exact reduction ``red`` (``pt``:
+    ``P``'s partition, whose size sets the rounding floor)."""
     try:
         cl = lft(P, K, nmeas, ncon)
     except InputError as exc:  # ill-posed interconnection (I - D22 D_K singular)
@@ -144,7 +145,7 @@ def _judge(P, K, nmeas, ncon, claimed, tol, max_pole_ratio, ev, red):
     norm = np.inf
     if stable:
         norm = hinf_norm(cl if red is None else make_ss(*red, P.dt))
-    floor = ROUNDING_LEVEL * plant_size(partition(P, nmeas, ncon))
+    floor = ROUNDING_LEVEL * plant_size(pt)
     cert = Certificate(float(sb), stable, float(norm), float(claimed), float(tol), None, ratio,
                        "", max_pole_ratio, floor)
     return K, cl, cert

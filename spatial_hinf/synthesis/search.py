@@ -144,8 +144,11 @@ def verified_search(evaluate: Callable[[float], LevelOutcome], g0: float, *, tol
             g /= BRACKET_FACTOR
             if not run(g):
                 break
-    while count < max_levels and lo() > 0.0 and best[0] > lo() * (1.0 + tol):
-        run(float(np.sqrt(lo() * best[0])))
+    while count < max_levels:
+        low = lo()
+        if not (low > 0.0 and best[0] > low * (1.0 + tol)):
+            break
+        run(float(np.sqrt(low * best[0])))
     below = [g for g in rejected if g <= best[0]]
     lower = max(below) if below else None
     return SearchResult(best[1], float(best[0]), lower, count, tuple(reasons),
